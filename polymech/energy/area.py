@@ -1,0 +1,60 @@
+r"""Area elasticity :math:`E = \sum_c \tfrac{K_c}{2}(A_c - A_{0,c})^2`.
+
+Gradient :math:`K(A-A_0)\nabla A`; Hessian
+:math:`K\,\nabla A\,\nabla A^{\mathsf T} + K(A-A_0)\nabla^2 A` (the second part is the constant
+±½R band, see :mod:`polymech.geometry`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import geometry as geo
+from .base import EnergyTerm, Local, per_element
+
+
+class AreaElasticity(EnergyTerm):
+    """Per-cell area elasticity.
+
+    Parameters
+    ----------
+    K : float or array (C,)
+        Area stiffness, ≥ 0.
+    A0 : float or array (C,)
+        Preferred area.
+    """
+
+    support = "cells"
+    name = "area"
+
+    def __init__(self, K=1.0, A0=1.0):
+        self.K = K
+        self.A0 = A0
+
+    def bind(self, n_cells, n_edges):
+        return AreaElasticity(per_element(self.K, n_cells, "K", nonnegative=True),
+                              per_element(self.A0, n_cells, "A0"))
+
+    def parameters(self):
+        return {"K": self.K, "A0": self.A0}
+
+    def local(self, Y, ids, order=2):
+        K, A0 = self.K[ids], self.A0[ids]
+        A = geo.polygon_area(Y)
+        dA = A - A0
+        out = Local(0.5 * K * dA * dA)
+        if order >= 1:
+            gA = geo.polygon_area_gradient(Y)
+            out.gradient = (K * dA)[:, None, None] * gA
+            if order >= 2:
+                h = K[:, None, None, None, None] * (
+                    gA[:, :, None, :, None] * gA[:, None, :, None, :])
+                geo.add_area_hessian(h, K * dA)
+                out.hessian = h
+        return out
+
+    def change(self, Y, dY, ids):
+        K, A0 = self.K[ids], self.A0[ids]
+        A = geo.polygon_area(Y)
+        d = geo.area_change(Y, dY)
+        return 0.5 * K * d * (d + 2.0 * (A - A0))

@@ -1,0 +1,21 @@
+"""The one exception family polymech raises for bad input.
+
+Every problem a user can cause (a malformed mesh, a bad parameter, an unreadable file) raises a
+:class:`PolymechError` (or a subclass) whose message is one line naming the problem. The command
+line turns it into exit code 2 and that line on stderr. Physical outcomes that are not errors (a
+collapsed cell, a saddle, a failed convergence) are *statuses* on results, never exceptions.
+"""
+
+from __future__ import annotations
+
+
+class PolymechError(ValueError):
+    """Bad input: the message names the problem in one line."""
+
+
+class MeshError(PolymechError):
+    """A mesh that is not a valid polygon tiling; the message names cell / vertex ids."""
+
+
+class ParameterError(PolymechError):
+    """An energy or solver parameter outside its domain."""

@@ -1,0 +1,295 @@
+r"""Affine and relaxed (non-affine) elastic moduli by the sparse Schur complement.
+
+With E(u, e) the energy of the state whose corners are :math:`(I+e)\mathbf X + \mathbf u`, at a
+force-balanced reference (∂E/∂u = 0) of area A:
+
+.. math::
+
+    C_{\mathrm{aff}} = \frac1A\frac{\partial^2E}{\partial e^2},\qquad
+    C = C_{\mathrm{aff}} - \frac1A\,\Xi^{\mathsf T} H^{+}\,\Xi,\qquad
+    \mathbf u_k = -H^{+}\Xi_k ,
+
+with H = ∂²E/∂u² and Ξ = ∂²E/∂u∂e (Voigt columns xx, yy, xy; γ_xy = 2e_xy). ``u_k`` is the
+non-affine displacement field per unit strain of mode k. The derived moduli (any C):
+
+* bulk K = (C11 + C22 + 2 C12)/4, pure-shear G = (C11 + C22 − 2 C12)/4, simple-shear
+  G_xy = C66,
+* Young Y = C11 − C12²/C22 and Poisson ν = C12/C22 (stretch x, relax the box height).
+
+Translations are pinned exactly (one vertex removed from the system; the fields are then shifted
+to zero mean). On an open patch the boundary vertices follow the affine strain (clamped) and
+only the interior relaxes. Further zero modes — thousands in the compatible regime — are
+counted from the inertia of H ± τI and handled by :func:`polymech.solvers.pinv_solve`, which
+reports ‖Π_null Ξ‖/‖Ξ‖. A state with a negative mode is flagged ``unstable``; one where Ξ has a
+real component in null(H) (the response is a kink, not a curvature) is flagged ``singular``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import solvers
+from .box import MODE_NAMES
+from .relax import RelaxOptions, RelaxResult, relax as _relax
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Moduli:
+    """A 3×3 Voigt stiffness and the moduli derived from it.
+
+    Attributes
+    ----------
+    C : ndarray (3, 3)
+    G, K, Y, nu, G_xy : float
+        Pure-shear, bulk, Young's modulus, Poisson ratio, simple-shear modulus
+        (Y and nu are NaN when C22 = 0, and the owning result is flagged).
+    """
+
+    C: np.ndarray
+    G: float
+    K: float
+    Y: float
+    nu: float
+    G_xy: float
+
+    @classmethod
+    def from_C(cls, C) -> "Moduli":
+        C = 0.5 * (np.asarray(C, dtype=float) + np.asarray(C, dtype=float).T)
+        c11, c22, c12, c66 = C[0, 0], C[1, 1], C[0, 1], C[2, 2]
+        K = 0.25 * (c11 + c22 + 2 * c12)
+        G = 0.25 * (c11 + c22 - 2 * c12)
+        if c22 != 0:
+            Y = c11 - c12 * c12 / c22
+            nu = c12 / c22
+        else:
+            Y = nu = float("nan")
+        return cls(C, float(G), float(K), float(Y), float(nu), float(c66))
+
+    def to_dict(self) -> dict:
+        return {"C": self.C.tolist(), "G": _num(self.G), "K": _num(self.K), "Y": _num(self.Y),
+                "nu": _num(self.nu), "G_xy": _num(self.G_xy)}
+
+
+def _num(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+@dataclass
+class ModuliResult:
+    """Moduli of one state with every diagnostic needed to trust them.
+
+    Attributes
+    ----------
+    affine, relaxed : Moduli
+    fields : dict mode → ndarray (V, 2)
+        Non-affine displacement per unit strain, modes ``xx``, ``yy``, ``xy``.
+    mesh : PolygonMesh
+        The state the moduli belong to (relaxed when relaxation ran).
+    energy, area, max_force : float
+    stress : ndarray (3,) or None
+    n_zero_modes : int or None
+        Eigenvalues of H with |λ| ≤ τ, the two pinned translations included.
+    n_negative_modes : int or None
+    null_fraction : ndarray (3,)
+        ‖Π_null Ξ_k‖ / ‖Ξ_k‖.
+    residual : ndarray (3,)
+        Relative residual of the solve.
+    status, message : str
+    solver : str
+    method : str
+    relax : RelaxResult or None
+    timings : dict
+    """
+
+    affine: Moduli
+    relaxed: Moduli
+    fields: dict
+    mesh: object
+    energy: float
+    area: float
+    max_force: float
+    stress: np.ndarray | None
+    n_zero_modes: int | None
+    n_negative_modes: int | None
+    null_fraction: np.ndarray
+    residual: np.ndarray
+    status: str = "ok"
+    message: str = ""
+    solver: str = ""
+    method: str = "schur"
+    n_t1: int = 0
+    relax: RelaxResult | None = None
+    timings: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+    solve_iterations: list = field(default_factory=list)
+    tau: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def to_dict(self) -> dict:
+        """The JSON object of CONVENTIONS.md §5."""
+        out = {
+            "affine": self.affine.to_dict(),
+            "relaxed": self.relaxed.to_dict(),
+            "energy": float(self.energy),
+            "area": float(self.area),
+            "max_force": float(self.max_force),
+            "stress": None if self.stress is None else [float(x) for x in self.stress],
+            "n_cells": int(self.mesh.n_cells),
+            "n_vertices": int(self.mesh.n_vertices),
+            "n_zero_modes": self.n_zero_modes,
+            "n_negative_modes": self.n_negative_modes,
+            "n_t1": int(self.n_t1),
+            "null_fraction": [float(x) for x in self.null_fraction],
+            "residual": [float(x) for x in self.residual],
+            "solver": self.solver,
+            "method": self.method,
+            "status": self.status,
+            "message": self.message,
+            "timings": {k: float(v) for k, v in self.timings.items()},
+        }
+        if self.relax is not None:
+            out["relax"] = {
+                "status": self.relax.status, "n_iter": self.relax.n_iter,
+                "escapes": len(self.relax.escapes), "used_fallback": self.relax.used_fallback,
+                "message": self.relax.message,
+            }
+        out.update({k: v for k, v in self.meta.items() if k in ("p0", "r")})
+        return out
+
+
+def affine_moduli(model, mesh) -> Moduli:
+    """C_aff = (1/A) ∂²E/∂e² at the state ``mesh`` (vertices carried by the strain)."""
+    ev = model.evaluate(mesh, order=2, mixed=True)
+    return Moduli.from_C(ev.d2E_de2 / mesh.area())
+
+
+def free_dofs(mesh) -> np.ndarray:
+    """DOFs that relax in linear response: all but vertex 0 (periodic; pins translations) or
+    the interior vertices (open patch; the boundary is clamped to the affine strain)."""
+    nv = mesh.n_vertices
+    if mesh.periodic:
+        return np.arange(2, 2 * nv)
+    interior = np.setdiff1d(np.arange(nv), mesh.topology.boundary_vertices)
+    return (2 * interior[:, None] + np.arange(2)).ravel()
+
+
+def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6,
+                 force_tol=1e-8, rtol=1e-13, count_zero=True) -> ModuliResult:
+    """Affine and relaxed moduli at the given state (no relaxation).
+
+    Parameters
+    ----------
+    model : Model
+    mesh : PolygonMesh
+        A force-balanced state (else the result is flagged ``not_converged``).
+    solver : str
+        Backend (:func:`polymech.solvers.available_backends`).
+    zero_tol : float
+        Eigenvalues with |λ| ≤ zero_tol × mean|diag H| count as zero modes.
+    singular_tol : float
+        Flag ``singular`` when ‖Π_null Ξ‖/‖Ξ‖ exceeds this.
+    force_tol : float
+        Largest vertex force accepted as force balance.
+    """
+    t0 = time.perf_counter()
+    timings = {}
+    backend = solvers.resolve_backend(solver)
+    ev = model.evaluate(mesh, order=2, mixed=True)
+    timings["assembly"] = time.perf_counter() - t0
+    A = mesh.area()
+    C_aff = ev.d2E_de2 / A
+    free = free_dofs(mesh)
+    H = ev.hessian[free][:, free].tocsr()
+    Xi = ev.xi[free]
+    t1 = time.perf_counter()
+    mc = solvers.count_modes(H, zero_tol, backend, need_zero=count_zero)
+    timings["factorization"] = time.perf_counter() - t1
+    n_neg, n_zero = mc.n_negative, mc.n_zero
+    singular = (n_zero is None) or (n_zero > 0)
+    t2 = time.perf_counter()
+    X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=singular, rtol=rtol)
+    mc.factor_plus.free()
+    timings["solve"] = time.perf_counter() - t2
+    C = C_aff - (Xi.T @ X) / A
+    U = np.zeros((mesh.n_vertices * 2, 3))
+    U[free] = -X
+    U = U.reshape(-1, 2, 3)
+    if mesh.periodic:
+        U -= U.mean(axis=0, keepdims=True)
+    fields = {name: U[:, :, k].copy() for k, name in enumerate(MODE_NAMES)}
+    f = np.linalg.norm(ev.gradient, axis=1)
+    maxf = float(f.max()) if len(f) else 0.0
+    stress = ev.dE_de / A if mesh.periodic else None
+    n_zero_total = None
+    if n_zero is not None:
+        n_zero_total = n_zero + (2 if mesh.periodic else 0)
+    status, message = "ok", ""
+    if maxf > force_tol:
+        status = "not_converged"
+        message = f"the state is not force balanced (max vertex force {maxf:.3g} > {force_tol:g})"
+    elif n_neg:
+        status = "unstable"
+        message = (f"H has {n_neg} negative mode(s): the state is a saddle, not a minimum; "
+                   "moduli are not elastic constants")
+    elif rep.null_fraction.max() > singular_tol:
+        k = int(np.argmax(rep.null_fraction))
+        status = "singular"
+        message = (f"the strain forcing Xi_{MODE_NAMES[k]} has a component "
+                   f"{rep.null_fraction[k]:.3g} (relative) in the null space of H: zero modes "
+                   "couple to the strain at first order, so the linear response is not a "
+                   "curvature (one-sided or non-analytic)")
+    elif not rep.converged or rep.residual.max() > 1e-6:
+        status = "not_converged"
+        message = f"the Schur solve did not converge (relative residual {rep.residual.max():.3g})"
+    else:
+        k22 = C[1, 1]
+        if not np.isfinite(C).all():
+            status, message = "singular", "the stiffness contains non-finite entries"
+        elif k22 == 0:
+            status, message = "singular", "C22 = 0: Young's modulus and Poisson ratio undefined"
+    timings["moduli_total"] = time.perf_counter() - t0
+    return ModuliResult(
+        affine=Moduli.from_C(C_aff), relaxed=Moduli.from_C(C), fields=fields, mesh=mesh,
+        energy=float(ev.energy), area=float(A), max_force=maxf, stress=stress,
+        n_zero_modes=n_zero_total, n_negative_modes=n_neg, null_fraction=rep.null_fraction,
+        residual=rep.residual, status=status, message=message,
+        solver=f"{backend}/{rep.method}", method="schur", timings=timings, meta=dict(model.meta),
+        solve_iterations=rep.iterations, tau=mc.tau,
+    )
+
+
+def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol=1e-8,
+                   singular_tol=1e-6, relax_options: RelaxOptions | None = None) -> ModuliResult:
+    """Relax ``mesh`` (vertices, and box unless ``box=False``), then the Schur moduli.
+
+    The result's status is the first problem found: a relaxation that collapsed, did not
+    converge or stayed on a saddle, else the linear-response status of :func:`schur_moduli`.
+    """
+    t0 = time.perf_counter()
+    rres = None
+    state = mesh
+    if relax:
+        opts = relax_options or RelaxOptions()
+        opts = RelaxOptions(**{**opts.__dict__, "box": box, "solver": solver})
+        rres = _relax(model, mesh, opts)
+        state = rres.mesh
+    res = schur_moduli(model, state, solver=solver, zero_tol=zero_tol, singular_tol=singular_tol)
+    res.relax = rres
+    if rres is not None:
+        res.timings = {"relax": rres.timings.get("total", 0.0), **res.timings}
+        if rres.status != "ok":
+            res.status, res.message = rres.status, rres.message
+        elif rres.escapes and res.status == "ok":
+            res.message = rres.message
+    res.timings["total"] = time.perf_counter() - t0
+    return res

@@ -1,0 +1,454 @@
+r"""Ground states: Newton over vertices and box, with saddle escape and a first-order fallback.
+
+The unknowns are vertex displacements u and, when the box relaxes, a symmetric strain e of the
+box (no rotation): corners move as :math:`\mathbf y = (I+e)\mathbf X + \mathbf u`. Each Newton
+step solves the full system
+
+.. math::
+
+    \begin{pmatrix} H + \mu D & \Xi \\ \Xi^{\mathsf T} & \partial^2_e E + \mu D_e\end{pmatrix}
+    \begin{pmatrix} \delta u \\ \delta e \end{pmatrix} = -\begin{pmatrix} g \\ \partial_e E
+    \end{pmatrix}
+
+(Levenberg–Marquardt damping μ on the Jacobi-scaled system, one vertex pinned against
+translations). μ is raised until the damped matrix is positive definite (read from the
+factorization's inertia), so every step is a descent step even where H is indefinite or
+singular; trial steps are accepted on the ratio of actual to predicted energy change, where the
+actual change is computed per element without cancellation
+(:meth:`~polymech.assembly.Assembler.energy_change`) — so the ratio stays meaningful down to
+forces of 1e-12 and below. Steps that invert a cell are rejected.
+
+At a stationary point the lowest eigenvalues are checked (inertia of the scaled Hessian + τI).
+A negative mode — e.g. the regular hexagonal lattice for p0 > p*, a saddle — is followed by a
+line search along its eigenvector (shift-invert Lanczos with the factorization already made),
+and Newton continues; the result records every escape. A stalled Newton run falls back to
+L-BFGS (SciPy) for a while, then resumes Newton.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import solvers
+from .box import deformation_gradient
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class RelaxOptions:
+    """Options of :func:`relax`.
+
+    Attributes
+    ----------
+    box : bool
+        Relax the box shape (3 strain DOFs, no rotation) as well as the vertices.
+    force_tol, stress_tol : float
+        Convergence: max vertex force |∂E/∂x_v| and max |σ| component (model units).
+    max_iter : int
+        Newton iterations (accepted or not).
+    solver : str
+        Factorization backend for the Newton systems (see :mod:`polymech.solvers`).
+    escape_saddles : bool
+        Check stationary points for negative modes and leave along them.
+    max_escapes : int
+    zero_tol : float
+        Eigenvalues below ``zero_tol`` × mean |diag| (scaled system) count as zero.
+    collapse_area : float
+        A cell whose area falls below this fraction of the initial mean |area| is collapsed.
+    fallback : {"lbfgs", "none"}
+        First-order method for far starts when Newton stalls.
+    polish_steps : int
+        Extra Newton steps once the tolerances are met, while each gains a factor 10.
+    """
+
+    box: bool = True
+    force_tol: float = 1e-10
+    stress_tol: float = 1e-10
+    max_iter: int = 300
+    solver: str = "auto"
+    escape_saddles: bool = True
+    max_escapes: int = 10
+    zero_tol: float = 1e-9
+    collapse_area: float = 1e-6
+    fallback: str = "lbfgs"
+    polish_steps: int = 3
+
+
+@dataclass
+class RelaxResult:
+    """Outcome of :func:`relax`.
+
+    Attributes
+    ----------
+    mesh : PolygonMesh
+        Final state (same topology).
+    energy, max_force : float
+    stress : ndarray (3,) or None
+        Voigt (σxx, σyy, σxy) = (1/A) ∂E/∂e; None for open meshes.
+    converged : bool
+    status : str
+        ``ok``, ``collapsed``, ``unstable`` or ``not_converged``.
+    message : str
+    n_iter : int
+    escapes : list of dict
+        One per saddle left: eigenvalue (scaled units) and energy drop.
+    n_negative_modes : int or None
+        Of the (box-augmented) Hessian at the final state.
+    used_fallback : bool
+    collapsed_cells : ndarray
+    history : list of (energy, max_force, max_stress, mu)
+    timings : dict
+    """
+
+    mesh: object
+    energy: float
+    max_force: float
+    stress: np.ndarray | None
+    converged: bool
+    status: str = "ok"
+    message: str = ""
+    n_iter: int = 0
+    escapes: list = field(default_factory=list)
+    n_negative_modes: int | None = None
+    used_fallback: bool = False
+    collapsed_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    history: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    solver: str = ""
+
+
+class _State:
+    """Vertices and box, with the map from a step (du, de) to corner displacements."""
+
+    def __init__(self, model, mesh, box):
+        self.model = model
+        self.mesh = mesh
+        self.relax_box = bool(box and mesh.periodic)
+        self.nv = mesh.n_vertices
+        self.n = 2 * self.nv + (3 if self.relax_box else 0)
+        # pin vertex 0 against translations
+        self.free = np.arange(2, self.n)
+
+    def corners(self):
+        return self.mesh.corner_positions()
+
+    def split(self, z):
+        du = z[: 2 * self.nv].reshape(-1, 2)
+        de = z[2 * self.nv:] if self.relax_box else np.zeros(3)
+        return du, de
+
+    def dcorners(self, z):
+        du, de = self.split(z)
+        Y = self.corners()
+        Fm = deformation_gradient(de) - np.eye(2)
+        return Y @ Fm.T + du[self.mesh.indices]
+
+    def apply(self, z):
+        du, de = self.split(z)
+        F = deformation_gradient(de)
+        m = self.mesh
+        box = m.box @ F.T if self.relax_box else m.box
+        return m.with_geometry(m.vertices @ F.T + du, box)
+
+    def system(self, ev):
+        """Full gradient (n,) and Hessian (n, n) incl. box DOFs."""
+        g = ev.gradient.ravel()
+        H = ev.hessian
+        if self.relax_box:
+            g = np.concatenate([g, ev.dE_de])
+            H = sp.bmat([[H, sp.csr_matrix(ev.xi)], [sp.csr_matrix(ev.xi.T),
+                                                       sp.csr_matrix(ev.d2E_de2)]],
+                        format="csr")
+        return g, H
+
+
+def _metrics(state, ev):
+    f = np.linalg.norm(ev.gradient, axis=1)
+    maxf = float(f.max()) if len(f) else 0.0
+    stress = None
+    if state.mesh.periodic:
+        stress = ev.dE_de / state.mesh.area()
+    return maxf, stress
+
+
+def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult:
+    """Relax ``mesh`` to a stationary, stable state of ``model`` (topology fixed).
+
+    Parameters
+    ----------
+    model : Model
+    mesh : PolygonMesh
+        Start state.
+    options : RelaxOptions, optional
+        Or keyword arguments of :class:`RelaxOptions`.
+    """
+    opt = options or RelaxOptions(**kw)
+    if options is not None and kw:
+        opt = RelaxOptions(**{**opt.__dict__, **kw})
+    t_start = time.perf_counter()
+    timings = {"assembly": 0.0, "factorization": 0.0, "line_search": 0.0, "eigen": 0.0,
+               "fallback": 0.0}
+    backend = solvers.resolve_backend(opt.solver)
+    st = _State(model, mesh, opt.box)
+    asm = model.assembler
+    a_ref = float(np.mean(np.abs(mesh.cell_areas())))
+    mu = 1e-3
+    nu = 2.0
+    history = []
+    escapes = []
+    used_fallback = False
+    stalls = 0
+    status, message = "not_converged", ""
+    n_neg = None
+    converged = False
+    polish_left, last_metric = opt.polish_steps, None
+    it = 0
+    ev = None
+    while it < opt.max_iter:
+        t0 = time.perf_counter()
+        ev = asm.evaluate(st.corners(), order=2, mixed=st.relax_box or mesh.periodic)
+        timings["assembly"] += time.perf_counter() - t0
+        maxf, stress = _metrics(st, ev)
+        smax = float(np.abs(stress).max()) if (stress is not None and st.relax_box) else 0.0
+        history.append((ev.energy, maxf, smax, mu))
+        areas = st.mesh.cell_areas()
+        small = np.flatnonzero(areas < opt.collapse_area * a_ref)
+        if len(small):
+            status = "collapsed"
+            message = (f"{len(small)} cell(s) collapsed to zero area (ids "
+                       f"{', '.join(str(int(c)) for c in small[:10])}"
+                       f"{', ...' if len(small) > 10 else ''})")
+            break
+        g, H = st.system(ev)
+        fr = st.free
+        gr = g[fr]
+        Hr = H[fr][:, fr]
+        # Jacobi scaling per DOF block
+        d = np.abs(Hr.diagonal())
+        nvr = 2 * st.nv - 2
+        s = np.empty(len(fr))
+        s[:nvr] = 1.0 / np.sqrt(max(d[:nvr].mean(), 1e-300))
+        if st.relax_box:
+            s[nvr:] = 1.0 / np.sqrt(max(d[nvr:].mean(), 1e-300))
+        S = sp.diags(s)
+        Hs = (S @ Hr @ S).tocsr()
+        gs = s * gr
+        metric = max(maxf, smax)
+        polishing = False
+        if maxf <= opt.force_tol and smax <= opt.stress_tol:
+            # polish: Newton converges quadratically, so a few more steps reach rounding level
+            # (moduli at a residual stress σ are off by O(σ))
+            if (polish_left > 0 and metric > 1e-15 and
+                    (last_metric is None or metric < 0.1 * last_metric)):
+                polish_left -= 1
+                polishing = True
+            last_metric = metric
+        if maxf <= opt.force_tol and smax <= opt.stress_tol and not polishing:
+            if not opt.escape_saddles:
+                converged = True
+                status = "ok"
+                break
+            t0 = time.perf_counter()
+            mc = solvers.count_modes(Hs, opt.zero_tol, backend, need_zero=False)
+            n_neg = mc.n_negative
+            timings["eigen"] += time.perf_counter() - t0
+            if not n_neg:
+                mc.factor_plus.free()
+                converged = True
+                status = "ok"
+                break
+            if len(escapes) >= opt.max_escapes:
+                converged = True
+                status = "unstable"
+                message = (f"{n_neg} negative mode(s) remain after {len(escapes)} saddle "
+                           "escapes")
+                break
+            t0 = time.perf_counter()
+            esc = _escape(st, Hs, s, fr, backend, opt)
+            timings["eigen"] += time.perf_counter() - t0
+            if esc is None:
+                converged = True
+                status = "unstable"
+                message = f"{n_neg} negative mode(s) but no descent along the lowest one"
+                break
+            escapes.append(esc["info"])
+            log.info("left a saddle along a negative mode: lambda=%.3g, dE=%.3g",
+                     esc["info"]["eigenvalue"], esc["info"]["energy_change"])
+            st.mesh = st.apply(esc["z"])
+            mu = 1e-3
+            nu = 2.0
+            polish_left, last_metric = opt.polish_steps, None
+            it += 1
+            continue
+        # ---------------------------------------------------------------- damped Newton step
+        accepted = False
+        for _ in range(60):
+            t0 = time.perf_counter()
+            try:
+                F = solvers.factorize(Hs + mu * sp.identity(len(fr), format="csr"), backend)
+            except np.linalg.LinAlgError:
+                F = None
+            timings["factorization"] += time.perf_counter() - t0
+            if F is None or (F.inertia is not None and F.inertia[1] > 0):
+                if F is not None:
+                    F.free()
+                mu *= 4.0
+                continue
+            ds = -F.solve(gs)
+            F.free()
+            dr = s * ds
+            pred = -(gr @ dr + 0.5 * dr @ (Hr @ dr))
+            if not (pred > 0) or not np.isfinite(pred):
+                mu *= 4.0
+                continue
+            z = np.zeros(st.n)
+            z[fr] = dr
+            t0 = time.perf_counter()
+            dY = st.dcorners(z)
+            new_mesh = st.apply(z)
+            if (new_mesh.cell_areas() <= 0).any():
+                timings["line_search"] += time.perf_counter() - t0
+                mu *= 4.0
+                nu = 2.0
+                continue
+            actual = -asm.energy_change(st.corners(), dY)
+            timings["line_search"] += time.perf_counter() - t0
+            rho = actual / pred
+            if rho > 1e-4:
+                st.mesh = new_mesh
+                mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-12)
+                nu = 2.0
+                accepted = True
+                break
+            mu *= nu
+            nu *= 2.0
+        it += 1
+        if not accepted and polishing:
+            polish_left = 0  # rounding level reached; go on to the stability check
+            continue
+        if not accepted:
+            stalls += 1
+            if opt.fallback == "lbfgs" and stalls <= 3:
+                t0 = time.perf_counter()
+                st.mesh = _lbfgs(st, asm)
+                timings["fallback"] += time.perf_counter() - t0
+                used_fallback = True
+                mu, nu = 1e-3, 2.0
+                continue
+            status = "not_converged"
+            message = "Newton stalled (no acceptable step) and the fallback did not help"
+            break
+    else:
+        status = "not_converged"
+        message = f"no convergence in {opt.max_iter} iterations"
+    if ev is None:
+        ev = asm.evaluate(st.corners(), order=1, mixed=mesh.periodic)
+    maxf, stress = _metrics(st, ev)
+    if status == "not_converged" and not message:
+        message = f"max force {maxf:.3g} > {opt.force_tol:g}"
+    if status == "ok" and escapes:
+        message = (f"left {len(escapes)} saddle(s) along negative modes (lowest eigenvalue "
+                   f"{min(e['eigenvalue'] for e in escapes):.3g}, energy "
+                   f"{escapes[0]['energy_before']:.6g} -> {ev.energy:.6g})")
+    timings["total"] = time.perf_counter() - t_start
+    coll = np.zeros(0, dtype=int)
+    if status == "collapsed":
+        areas = st.mesh.cell_areas()
+        coll = np.flatnonzero(areas < opt.collapse_area * a_ref)
+    return RelaxResult(
+        mesh=st.mesh, energy=float(ev.energy), max_force=maxf,
+        stress=None if stress is None else np.asarray(stress, dtype=float),
+        converged=converged and status == "ok", status=status, message=message, n_iter=it,
+        escapes=escapes, n_negative_modes=n_neg if n_neg is not None else None,
+        used_fallback=used_fallback, collapsed_cells=coll, history=history, timings=timings,
+        solver=backend,
+    )
+
+
+def _escape(st, Hs, s, fr, backend, opt):
+    """Line search along the lowest eigenvector of the scaled Hessian; None if no descent."""
+    n = Hs.shape[0]
+    eye = sp.identity(n, format="csr")
+    shift = max(10 * opt.zero_tol, 1e-8)
+    F = None
+    for _ in range(40):
+        F = solvers.factorize(Hs + shift * eye, backend)
+        if F.inertia is None or F.inertia[1] == 0:
+            break
+        F.free()
+        shift *= 4.0
+    try:
+        w, V = spla.eigsh(Hs, k=1, sigma=-shift, which="LM", OPinv=F.operator(), tol=1e-8,
+                          maxiter=2000)
+        lam, v = float(w[0]), V[:, 0]
+    except spla.ArpackNoConvergence as exc:  # pragma: no cover - rare
+        if len(exc.eigenvalues) == 0:
+            return None
+        lam, v = float(exc.eigenvalues[0]), exc.eigenvectors[:, 0]
+    finally:
+        F.free()
+    if lam >= 0:
+        return None
+    dv = s * v
+    z = np.zeros(st.n)
+    z[fr] = dv
+    # step scale: 1% of the mean edge length for the largest vertex displacement
+    du, _ = st.split(z)
+    L = float(np.mean(st.mesh.edge_lengths()))
+    amax = float(np.abs(du).max()) or 1.0
+    Y = st.corners()
+    asm = st.model.assembler
+    e0 = asm.energy(Y)
+    best = (0.0, None)
+    for sign in (1.0, -1.0):
+        for j in range(-12, 7):
+            alpha = sign * 0.01 * L / amax * 2.0 ** j
+            zz = alpha * z
+            m_new = st.apply(zz)
+            if (m_new.cell_areas() <= 0).any():
+                continue
+            dE = asm.energy_change(Y, st.dcorners(zz))
+            if dE < best[0]:
+                best = (dE, zz)
+    if best[1] is None:
+        return None
+    return {"z": best[1], "info": {"eigenvalue": lam, "energy_change": best[0],
+                                   "energy_before": e0}}
+
+
+def _lbfgs(st, asm, maxiter=2000):
+    """A first-order stretch (SciPy L-BFGS) on (u, e); returns the new mesh.
+
+    The strain gradient is taken with respect to the step's own parametrization
+    y = (I + e) X + u, i.e. with the start corners X as reference.
+    """
+    from scipy.optimize import minimize
+
+    Y0 = st.mesh.corner_positions()
+    fr = st.free
+
+    def fun(x):
+        z = np.zeros(st.n)
+        z[fr] = x
+        m = st.apply(z)
+        if (m.cell_areas() <= 0).any():
+            return np.inf, np.zeros_like(x)
+        ev = asm.evaluate(m.corner_positions(), order=1, mixed=st.relax_box, reference=Y0)
+        g = ev.gradient.ravel()
+        if st.relax_box:
+            g = np.concatenate([g, ev.dE_de])
+        return ev.energy - e0, g[fr]
+
+    e0 = asm.energy(Y0)
+    res = minimize(fun, np.zeros(len(fr)), jac=True, method="L-BFGS-B",
+                   options={"maxiter": maxiter, "gtol": 1e-12, "ftol": 1e-16})
+    z = np.zeros(st.n)
+    z[fr] = res.x
+    return st.apply(z)
