@@ -72,7 +72,7 @@ class Moduli:
         return cls(C, float(G), float(K), float(Y), float(nu), float(c66))
 
     def to_dict(self) -> dict:
-        return {"C": self.C.tolist(), "G": _num(self.G), "K": _num(self.K), "Y": _num(self.Y),
+        return {"C": [[_num(x) for x in row] for row in self.C], "G": _num(self.G), "K": _num(self.K), "Y": _num(self.Y),
                 "nu": _num(self.nu), "G_xy": _num(self.G_xy)}
 
 
@@ -149,8 +149,8 @@ class ModuliResult:
             "n_zero_modes": self.n_zero_modes,
             "n_negative_modes": self.n_negative_modes,
             "n_t1": int(self.n_t1),
-            "null_fraction": [float(x) for x in self.null_fraction],
-            "residual": [float(x) for x in self.residual],
+            "null_fraction": [_num(x) for x in self.null_fraction],
+            "residual": [_num(x) for x in self.residual],
             "solver": self.solver,
             "method": self.method,
             "status": self.status,
@@ -268,12 +268,28 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
     )
 
 
+def _undefined(model, rres, seconds) -> ModuliResult:
+    """A result without moduli (a collapsed state has none): NaN moduli, status kept."""
+    nan = Moduli.from_C(np.full((3, 3), np.nan))
+    mesh = rres.mesh
+    return ModuliResult(
+        affine=nan, relaxed=nan, fields={}, mesh=mesh, energy=rres.energy,
+        area=float(abs(mesh.area())), max_force=rres.max_force, stress=rres.stress,
+        n_zero_modes=None, n_negative_modes=rres.n_negative_modes,
+        null_fraction=np.full(3, np.nan), residual=np.full(3, np.nan), status=rres.status,
+        message=rres.message, solver=rres.solver, method="schur", relax=rres,
+        timings={"relax": rres.timings.get("total", 0.0), "total": seconds},
+        meta=dict(model.meta),
+    )
+
+
 def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol=1e-8,
                    singular_tol=1e-6, relax_options: RelaxOptions | None = None) -> ModuliResult:
     """Relax ``mesh`` (vertices, and box unless ``box=False``), then the Schur moduli.
 
-    The result's status is the first problem found: a relaxation that collapsed, did not
-    converge or stayed on a saddle, else the linear-response status of :func:`schur_moduli`.
+    The result's status is the first problem found: a relaxation that collapsed (then the
+    moduli are NaN — a collapsed tissue has none), did not converge or stayed on a saddle, else
+    the linear-response status of :func:`schur_moduli`.
     """
     t0 = time.perf_counter()
     rres = None
@@ -283,6 +299,8 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
         opts = RelaxOptions(**{**opts.__dict__, "box": box, "solver": solver})
         rres = _relax(model, mesh, opts)
         state = rres.mesh
+        if rres.status == "collapsed":
+            return _undefined(model, rres, time.perf_counter() - t0)
     res = schur_moduli(model, state, solver=solver, zero_tol=zero_tol, singular_tol=singular_tol)
     res.relax = rres
     if rres is not None:

@@ -1,0 +1,243 @@
+"""Read and write polygon meshes.
+
+Reading (CONVENTIONS.md §4): ``.vtu``/``.vtk``/``.vtp`` through VTK (pyvista), which keeps cell
+order and field data; every other meshio format through meshio; polymech's own results file
+(``.h5``) through :mod:`polymech.io.results`. Cells may be polygons of mixed sizes, triangles
+and quads; z must be 0 or constant. The mesh is periodic when the file carries field data
+``box`` (2×2, rows the lattice vectors) or a box is passed; corner images come from field data
+``images`` when present (polymech writes it), else each edge is unwrapped by the fractional
+minimum image. Cell data ``K``, ``A0``, ``Gamma``, ``P0`` become per-cell parameters. Every
+read mesh is validated; problems raise :class:`~polymech.errors.MeshError` naming them.
+
+Writing: ``.vtu``/``.vtk`` through VTK (keeps the box, images and cell data as field/cell data;
+meshio 5.3's VTK writers would drop field data); other formats through meshio (the box is then
+lost and a warning is logged).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+
+import numpy as np
+
+from ..errors import MeshError
+from ..mesh import PARAMETER_NAMES, PolygonMesh
+
+log = logging.getLogger(__name__)
+
+VTK_EXT = (".vtu", ".vtk", ".vtp")
+VTK_POLYGON, VTK_TRIANGLE, VTK_QUAD = 7, 5, 9
+
+
+def write_mesh(mesh: PolygonMesh, path, cell_data=None):
+    """Write ``mesh`` (plus optional extra cell data) to ``path``; the format follows the suffix."""
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    cd = dict(mesh.cell_data)
+    cd.update(cell_data or {})
+    pts = np.column_stack([mesh.vertices, np.zeros(mesh.n_vertices)])
+    if ext in (".vtu", ".vtk"):
+        import pyvista as pv
+
+        sides = np.diff(mesh.offsets)
+        cells = np.insert(mesh.indices, mesh.offsets[:-1], sides)
+        grid = pv.UnstructuredGrid(cells, np.full(mesh.n_cells, VTK_POLYGON, dtype=np.uint8),
+                                   pts)
+        for k, v in cd.items():
+            grid.cell_data[k] = np.asarray(v)
+        if mesh.periodic:
+            grid.field_data["box"] = np.asarray(mesh.box, dtype=float)
+            grid.field_data["images"] = np.asarray(mesh.images, dtype=np.int64)
+        grid.save(path, binary=True)
+        return path
+    import meshio
+
+    if mesh.periodic:
+        log.warning("%s: the %s format cannot carry the periodic box; it is dropped", path, ext)
+    blocks = [("triangle" if b.k == 3 else "quad" if b.k == 4 else "polygon", b.verts)
+              for b in mesh.topology.buckets]
+    cdata = {k: [np.asarray(v)[c] for c in (bb.cells for bb in mesh.topology.buckets)]
+             for k, v in cd.items()}
+    meshio.Mesh(pts, blocks, cell_data=cdata).write(path)
+    return path
+
+
+def read_mesh(path, box=None, validate=True) -> PolygonMesh:
+    """Read a polygon mesh; see the module docstring for what is accepted."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise MeshError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise MeshError(f"{path}: is a directory, not a mesh file")
+    if os.path.getsize(path) == 0:
+        raise MeshError(f"{path}: the file is empty")
+    ext = os.path.splitext(path)[1].lower()
+    if ext in (".h5", ".hdf5"):
+        from .results import read_results
+
+        mesh = read_results(path).mesh
+        if box is not None:
+            mesh = mesh.with_geometry(mesh.vertices, np.asarray(box, dtype=float))
+    else:
+        if ext in VTK_EXT:
+            pts, cells, cd, fd = _read_vtk(path)
+        else:
+            pts, cells, cd, fd = _read_meshio(path)
+        mesh = _build(path, pts, cells, cd, fd, box)
+    if validate:
+        try:
+            mesh.validate()
+        except MeshError as exc:
+            raise MeshError(f"{path}: {exc}") from None
+    return mesh
+
+
+def _read_vtk(path):
+    import pyvista as pv
+
+    try:
+        grid = pv.read(path)
+    except Exception as exc:  # VTK raises a zoo of types
+        raise MeshError(f"{path}: not a readable VTK file ({type(exc).__name__}: "
+                        f"{str(exc).strip().splitlines()[0] if str(exc).strip() else 'unknown'})"
+                        ) from None
+    if grid is None or not hasattr(grid, "points"):
+        raise MeshError(f"{path}: not a readable VTK mesh")
+    if hasattr(grid, "celltypes"):
+        types = np.asarray(grid.celltypes)
+        conn = np.asarray(grid.cell_connectivity)
+        off = np.asarray(grid.cell_offsets if hasattr(type(grid), 'cell_offsets')
+                         else grid.offset)
+    else:  # PolyData
+        faces = np.asarray(grid.faces) if grid.n_faces_strict else np.zeros(0, dtype=int)
+        types, conn, off = _polydata_cells(faces)
+    pts = np.asarray(grid.points, dtype=float)
+    ok = np.isin(types, (VTK_POLYGON, VTK_TRIANGLE, VTK_QUAD))
+    if len(types) == 0:
+        raise MeshError(f"{path}: the file has no cells")
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        raise MeshError(f"{path}: cell {i} has VTK type {int(types[i])}, not a polygon, "
+                        "triangle or quad")
+    cells = (off, conn)
+    cd = {k: np.asarray(grid.cell_data[k]) for k in grid.cell_data.keys()}
+    fd = {k: np.asarray(grid.field_data[k]) for k in grid.field_data.keys()}
+    return pts, cells, cd, fd
+
+
+def _polydata_cells(faces):
+    sizes, conn, i = [], [], 0
+    while i < len(faces):
+        k = int(faces[i])
+        sizes.append(k)
+        conn.append(faces[i + 1:i + 1 + k])
+        i += k + 1
+    off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    conn = np.concatenate(conn) if conn else np.zeros(0, dtype=np.int64)
+    return np.full(len(sizes), VTK_POLYGON), conn, off
+
+
+def _read_meshio(path):
+    import meshio
+
+    try:
+        m = meshio.read(path)
+    except Exception as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise MeshError(f"{path}: not a readable mesh file ({msg})") from None
+    conn, sizes, keep = [], [], []
+    for bi, blk in enumerate(m.cells):
+        if blk.type in ("triangle", "quad") or blk.type.startswith("polygon"):
+            data = np.asarray(blk.data)
+            if data.ndim != 2:
+                raise MeshError(f"{path}: malformed {blk.type} cell block")
+            conn.append(data.ravel())
+            sizes.append(np.full(len(data), data.shape[1]))
+            keep.append(bi)
+        elif blk.type in ("vertex", "line"):
+            continue
+        else:
+            raise MeshError(f"{path}: cells of type '{blk.type}' are not polygons")
+    if not conn:
+        raise MeshError(f"{path}: the file has no polygon cells")
+    sizes = np.concatenate(sizes)
+    off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    cd = {}
+    for name, arrs in m.cell_data.items():
+        try:
+            cd[name] = np.concatenate([np.asarray(arrs[bi]) for bi in keep])
+        except (IndexError, ValueError):
+            raise MeshError(f"{path}: cell data '{name}' does not match the cells") from None
+    fd = {k: np.asarray(v) for k, v in m.field_data.items()}
+    return np.asarray(m.points, dtype=float), (off, np.concatenate(conn).astype(np.int64)), cd, fd
+
+
+def _build(path, pts, cells, cd, fd, box):
+    off, conn = cells
+    if pts.ndim != 2 or pts.shape[0] == 0:
+        raise MeshError(f"{path}: the file has no points")
+    if not np.isfinite(pts).all():
+        i = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
+        raise MeshError(f"{path}: vertex {i} has a NaN or inf coordinate")
+    if pts.shape[1] == 3:
+        z = pts[:, 2]
+        if np.ptp(z) > 1e-12 * max(1.0, float(np.abs(pts[:, :2]).max())):
+            i = int(np.argmax(np.abs(z - z[0])))
+            raise MeshError(f"{path}: points are not planar (vertex {i} has z = {z[i]:.6g}, "
+                            f"vertex 0 has z = {z[0]:.6g}); polymech meshes are 2D")
+    elif pts.shape[1] != 2:
+        raise MeshError(f"{path}: points must have 2 or 3 coordinates")
+    xy = np.ascontiguousarray(pts[:, :2])
+    if len(conn) and (conn.min() < 0 or conn.max() >= len(xy)):
+        raise MeshError(f"{path}: a cell refers to a vertex that does not exist")
+    if box is None and "box" in fd:
+        box = fd["box"]
+    images = None
+    if box is not None:
+        box = np.asarray(box, dtype=float)
+        if box.size != 4:
+            raise MeshError(f"{path}: field data 'box' must have 4 entries (2x2), has {box.size}")
+        box = box.reshape(2, 2)
+        if not np.isfinite(box).all() or np.linalg.det(box) <= 0:
+            raise MeshError(f"{path}: box has determinant {np.linalg.det(box):.6g} <= 0 or is not "
+                            "finite")
+        img = fd.get("images")
+        if img is not None and np.asarray(img).size == 2 * len(conn):
+            images = np.asarray(img, dtype=np.int64).reshape(-1, 2)
+        else:
+            images = _min_image(path, xy, off, conn, box)
+    data = {}
+    n_cells = len(off) - 1
+    for name in PARAMETER_NAMES:
+        if name in cd:
+            v = np.asarray(cd[name], dtype=float).reshape(len(cd[name]), -1)
+            if v.shape[1] != 1 or len(v) != n_cells:
+                raise MeshError(f"{path}: cell data '{name}' has shape {np.shape(cd[name])}, "
+                                f"expected ({n_cells},)")
+            data[name] = v[:, 0]
+    return PolygonMesh(xy, off, conn, images, box, data)
+
+
+def _min_image(path, xy, off, conn, box):
+    """Per-corner images unwrapping each cell side by the fractional minimum image."""
+    s = np.linalg.solve(box.T, xy.T).T
+    sides = np.diff(off)
+    if (sides < 1).any():
+        raise MeshError(f"{path}: a cell has no corners")
+    prev = np.arange(len(conn)) - 1
+    prev[off[:-1]] = off[:-1]  # first corner: no increment
+    d = s[conn] - s[conn[prev]]
+    inc = -np.rint(d).astype(np.int64)
+    cum = np.cumsum(inc, axis=0)
+    start = np.repeat(cum[off[:-1]] - inc[off[:-1]], sides, axis=0)
+    images = cum - start
+    # closure: the side from the last corner back to the first must also be a minimum image
+    last = off[1:] - 1
+    dl = (s[conn[off[:-1]]] + images[off[:-1]]) - (s[conn[last]] + images[last])
+    bad = np.abs(dl).max(axis=1) > 0.5
+    if bad.any():
+        c = int(np.flatnonzero(bad)[0])
+        raise MeshError(f"{path}: cell {c} wraps around the periodic box (a side longer than "
+                        "half the box); store corner images or use a larger box")
+    return images
