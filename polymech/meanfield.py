@@ -61,6 +61,8 @@ def perimeter(p0, r):
         none exists (collapse).
     metastable : ndarray of bool
         The collapsed state p = 0 has lower energy than that minimum.
+    delta : ndarray
+        p − p0, computed without cancellation (it is O(1/r) at large r).
     """
     p0, r = np.broadcast_arrays(np.asarray(p0, dtype=float), np.asarray(r, dtype=float))
     shape = p0.shape
@@ -82,16 +84,27 @@ def perimeter(p0, r):
         with np.errstate(invalid="ignore", divide="ignore"):
             step = np.where(fp != 0, f / fp, 0.0)
         x = x - step
+    # the excess δ = p − p0 from the same cubic written in δ (no cancellation at large r):
+    # δ³ + 3p0 δ² + (3p0² + b) δ + p0 (p0² − p*²) = 0
+    q = p0f[:, None]
+    d = x - q
+    for _ in range(2):
+        f = d**3 + 3 * q * d * d + (3 * q * q + b[:, None]) * d + q * (q * q - ps2)
+        fp = 3 * d * d + 6 * q * d + 3 * q * q + b[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = d - np.where(fp != 0, f / fp, 0.0)
+    x = q + d
     curv = 6.0 * x * x / ps4 - 2.0 / ps2 + rf[:, None]
     ok = (x > 0) & (curv > 0)
     en = np.where(ok, _cell_energy(x, p0f[:, None], rf[:, None]), np.inf)
     best = np.argmin(en, axis=1)
-    p = x[np.arange(len(x)), best]
-    has = np.isfinite(en[np.arange(len(x)), best])
-    p = np.where(has, p, np.nan)
+    idx = np.arange(len(x))
+    has = np.isfinite(en[idx, best])
+    p = np.where(has, x[idx, best], np.nan)
+    delta = np.where(has, d[idx, best], np.nan)
     e0 = 0.5 + 0.5 * rf * p0f**2
-    meta = has & (e0 < en[np.arange(len(x)), best])
-    return p.reshape(shape), meta.reshape(shape)
+    meta = has & (e0 < en[idx, best])
+    return p.reshape(shape), meta.reshape(shape), delta.reshape(shape)
 
 
 @dataclass
@@ -145,10 +158,10 @@ def _isotropic(K, G):
 def mean_field(p0, r) -> MeanField:
     """The full mean-field state and moduli at (p0, r) (broadcast arrays)."""
     p0, r = np.broadcast_arrays(np.asarray(p0, dtype=float), np.asarray(r, dtype=float))
-    p_inc, meta = perimeter(p0, r)
+    p_inc, meta, delta = perimeter(p0, r)
     a_inc = p_inc**2 / P_STAR**2
     with np.errstate(invalid="ignore", divide="ignore"):
-        G_inc = r * (p_inc - p0) * p_inc / (4.0 * a_inc)
+        G_inc = r * delta * p_inc / (4.0 * a_inc)
         K_inc = a_inc + r * p_inc * p0 / (4.0 * a_inc)
     comp = p0 > P_STAR
     crit = p0 == P_STAR
@@ -158,7 +171,7 @@ def mean_field(p0, r) -> MeanField:
     nan = np.full(p0.shape, np.nan)
     p = np.where(comp, p0, np.where(crit, P_STAR, np.where(coll, nan, p_inc)))
     a = np.where(comp | crit, 1.0, np.where(coll, nan, a_inc))
-    tension = np.where(comp | crit, 0.0, 2.0 * r * (p - p0))
+    tension = np.where(comp | crit, 0.0, np.where(coll, nan, 2.0 * r * delta))
     G = np.where(comp | crit, 0.0, np.where(coll, nan, G_inc))
     K = np.where(comp, 1.0, np.where(crit, 1.0 + 0.25 * r * P_STAR**2, np.where(coll, nan,
                                                                                 K_inc)))

@@ -98,7 +98,7 @@ class ModuliResult:
         Eigenvalues of H with |λ| ≤ τ, the two pinned translations included.
     n_negative_modes : int or None
     null_fraction : ndarray (3,)
-        ‖Π_null Ξ_k‖ / ‖Ξ_k‖.
+        ‖Π_null Ξ_k‖ / ‖Ξ‖ (Frobenius norm of all three columns).
     residual : ndarray (3,)
         Relative residual of the solve.
     status, message : str
@@ -212,13 +212,14 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
     H = ev.hessian[free][:, free].tocsr()
     Xi = ev.xi[free]
     t1 = time.perf_counter()
-    mc = solvers.count_modes(H, zero_tol, backend, need_zero=count_zero)
+    fz = solvers.Factorizer(backend)
+    mc = solvers.count_modes(H, zero_tol, fz, need_zero=count_zero)
     timings["factorization"] = time.perf_counter() - t1
     n_neg, n_zero = mc.n_negative, mc.n_zero
     singular = (n_zero is None) or (n_zero > 0)
     t2 = time.perf_counter()
     X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=singular, rtol=rtol)
-    mc.factor_plus.free()
+    fz.close()
     timings["solve"] = time.perf_counter() - t2
     C = C_aff - (Xi.T @ X) / A
     U = np.zeros((mesh.n_vertices * 2, 3))
@@ -307,7 +308,7 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
         res.timings = {"relax": rres.timings.get("total", 0.0), **res.timings}
         if rres.status != "ok":
             res.status, res.message = rres.status, rres.message
-        elif rres.escapes and res.status == "ok":
+        elif rres.message and res.status == "ok":
             res.message = rres.message
     res.timings["total"] = time.perf_counter() - t0
     return res

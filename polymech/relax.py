@@ -66,6 +66,10 @@ class RelaxOptions:
         First-order method for far starts when Newton stalls.
     polish_steps : int
         Extra Newton steps once the tolerances are met, while each gains a factor 10.
+    step_tol : float
+        Convergence also needs the last Newton step below this × mean edge length: near a
+        singular point of the ground-state manifold the force is small long before the
+        state has converged (the Newton step is not).
     """
 
     box: bool = True
@@ -75,10 +79,11 @@ class RelaxOptions:
     solver: str = "auto"
     escape_saddles: bool = True
     max_escapes: int = 10
-    zero_tol: float = 1e-9
+    zero_tol: float = 1e-8
     collapse_area: float = 1e-6
     fallback: str = "lbfgs"
     polish_steps: int = 3
+    step_tol: float = 1e-9
 
 
 @dataclass
@@ -101,6 +106,9 @@ class RelaxResult:
         One per saddle left: eigenvalue (scaled units) and energy drop.
     n_negative_modes : int or None
         Of the (box-augmented) Hessian at the final state.
+    n_negative_start : int or None
+        Of the start state: > 0 means relaxation began on an unstable state (e.g. the regular
+        hexagonal lattice for p0 > p*, a saddle) and had to leave it.
     used_fallback : bool
     collapsed_cells : ndarray
     history : list of (energy, max_force, max_stress, mu)
@@ -117,6 +125,7 @@ class RelaxResult:
     n_iter: int = 0
     escapes: list = field(default_factory=list)
     n_negative_modes: int | None = None
+    n_negative_start: int | None = None
     used_fallback: bool = False
     collapsed_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     history: list = field(default_factory=list)
@@ -133,8 +142,9 @@ class _State:
         self.relax_box = bool(box and mesh.periodic)
         self.nv = mesh.n_vertices
         self.n = 2 * self.nv + (3 if self.relax_box else 0)
-        # pin vertex 0 against translations
-        self.free = np.arange(2, self.n)
+        # no DOF is pinned: the damping μ > 0 keeps the translation modes regular and the
+        # gradient (zero net force) gives the step no translation component
+        self.free = np.arange(self.n)
 
     def corners(self):
         return self.mesh.corner_positions()
@@ -158,15 +168,40 @@ class _State:
         return m.with_geometry(m.vertices @ F.T + du, box)
 
     def system(self, ev):
-        """Full gradient (n,) and Hessian (n, n) incl. box DOFs."""
+        """Full gradient (n,) and Hessian (n, n) incl. box DOFs, with a pattern that is the
+        same at every call (so the factorization's symbolic analysis is reused)."""
         g = ev.gradient.ravel()
         H = ev.hessian
-        if self.relax_box:
-            g = np.concatenate([g, ev.dE_de])
-            H = sp.bmat([[H, sp.csr_matrix(ev.xi)], [sp.csr_matrix(ev.xi.T),
-                                                       sp.csr_matrix(ev.d2E_de2)]],
-                        format="csr")
-        return g, H
+        if not self.relax_box:
+            return g, H
+        g = np.concatenate([g, ev.dE_de])
+        nu = H.shape[0]
+        if getattr(self, "_aug", None) is None or self._aug[0] is not H.indices:
+            rows = np.repeat(np.arange(nu), np.diff(H.indptr))
+            r_xi = np.repeat(np.arange(nu), 3)
+            c_xi = np.tile(np.arange(nu, nu + 3), nu)
+            r_bb = np.repeat(np.arange(nu, nu + 3), 3)
+            c_bb = np.tile(np.arange(nu, nu + 3), 3)
+            R = np.concatenate([rows, r_xi, c_xi, r_bb])
+            Cc = np.concatenate([H.indices, c_xi, r_xi, c_bb])
+            order = np.lexsort((Cc, R))
+            n = nu + 3
+            indptr = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(np.bincount(R, minlength=n), out=indptr[1:])
+            self._aug = (H.indices, order, indptr, Cc[order])
+        _, order, indptr, cols = self._aug
+        data = np.concatenate([H.data, ev.xi.ravel(), ev.xi.ravel(), ev.d2E_de2.ravel()])
+        A = sp.csr_matrix((data[order], cols, indptr), shape=(nu + 3, nu + 3))
+        A.has_sorted_indices = True
+        return g, A
+
+
+def _scaled(H, s):
+    """S H S for S = diag(s), keeping the pattern of H exactly."""
+    rows = np.repeat(np.arange(H.shape[0]), np.diff(H.indptr))
+    A = sp.csr_matrix((H.data * s[rows] * s[H.indices], H.indices, H.indptr), shape=H.shape)
+    A.has_sorted_indices = True
+    return A
 
 
 def _metrics(state, ev):
@@ -196,9 +231,13 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     timings = {"assembly": 0.0, "factorization": 0.0, "line_search": 0.0, "eigen": 0.0,
                "fallback": 0.0}
     backend = solvers.resolve_backend(opt.solver)
+    fz = solvers.Factorizer(backend)
     st = _State(model, mesh, opt.box)
     asm = model.assembler
     a_ref = float(np.mean(np.abs(mesh.cell_areas())))
+    L_ref = float(np.mean(mesh.edge_lengths()))
+    step_tol = opt.step_tol * L_ref
+    last_step = np.inf
     mu = 1e-3
     nu = 2.0
     history = []
@@ -207,6 +246,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     stalls = 0
     status, message = "not_converged", ""
     n_neg = None
+    n_neg_start = None
     converged = False
     polish_left, last_metric = opt.polish_steps, None
     it = 0
@@ -229,20 +269,21 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         g, H = st.system(ev)
         fr = st.free
         gr = g[fr]
-        Hr = H[fr][:, fr]
+        Hr = H
         # Jacobi scaling per DOF block
         d = np.abs(Hr.diagonal())
-        nvr = 2 * st.nv - 2
+        nvr = 2 * st.nv
         s = np.empty(len(fr))
         s[:nvr] = 1.0 / np.sqrt(max(d[:nvr].mean(), 1e-300))
         if st.relax_box:
             s[nvr:] = 1.0 / np.sqrt(max(d[nvr:].mean(), 1e-300))
-        S = sp.diags(s)
-        Hs = (S @ Hr @ S).tocsr()
+        Hs = _scaled(Hr, s)
+        dpos = solvers.diagonal_positions(Hs)
         gs = s * gr
         metric = max(maxf, smax)
         polishing = False
-        if maxf <= opt.force_tol and smax <= opt.stress_tol:
+        met = maxf <= opt.force_tol and smax <= opt.stress_tol and last_step <= step_tol
+        if met:
             # polish: Newton converges quadratically, so a few more steps reach rounding level
             # (moduli at a residual stress σ are off by O(σ))
             if (polish_left > 0 and metric > 1e-15 and
@@ -250,17 +291,16 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                 polish_left -= 1
                 polishing = True
             last_metric = metric
-        if maxf <= opt.force_tol and smax <= opt.stress_tol and not polishing:
+        if met and not polishing:
             if not opt.escape_saddles:
                 converged = True
                 status = "ok"
                 break
             t0 = time.perf_counter()
-            mc = solvers.count_modes(Hs, opt.zero_tol, backend, need_zero=False)
+            mc = solvers.count_modes(Hs, opt.zero_tol, fz, need_zero=False)
             n_neg = mc.n_negative
             timings["eigen"] += time.perf_counter() - t0
             if not n_neg:
-                mc.factor_plus.free()
                 converged = True
                 status = "ok"
                 break
@@ -271,7 +311,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                            "escapes")
                 break
             t0 = time.perf_counter()
-            esc = _escape(st, Hs, s, fr, backend, opt)
+            esc = _escape(st, Hs, s, fr, fz, opt)
             timings["eigen"] += time.perf_counter() - t0
             if esc is None:
                 converged = True
@@ -284,25 +324,25 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             st.mesh = st.apply(esc["z"])
             mu = 1e-3
             nu = 2.0
-            polish_left, last_metric = opt.polish_steps, None
+            polish_left, last_metric, last_step = opt.polish_steps, None, np.inf
             it += 1
             continue
         # ---------------------------------------------------------------- damped Newton step
         accepted = False
-        for _ in range(60):
+        for attempt in range(60):
             t0 = time.perf_counter()
             try:
-                F = solvers.factorize(Hs + mu * sp.identity(len(fr), format="csr"), backend)
+                F = fz.factorize(solvers.add_diagonal(Hs, mu, dpos))
             except np.linalg.LinAlgError:
                 F = None
             timings["factorization"] += time.perf_counter() - t0
+            if it == 0 and attempt == 0 and F is not None and F.inertia is not None:
+                # eigenvalues below -mu0 of the scaled start Hessian: an unstable start
+                n_neg_start = F.inertia[1]
             if F is None or (F.inertia is not None and F.inertia[1] > 0):
-                if F is not None:
-                    F.free()
                 mu *= 4.0
                 continue
             ds = -F.solve(gs)
-            F.free()
             dr = s * ds
             pred = -(gr @ dr + 0.5 * dr @ (Hr @ dr))
             if not (pred > 0) or not np.isfinite(pred):
@@ -323,6 +363,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             rho = actual / pred
             if rho > 1e-4:
                 st.mesh = new_mesh
+                du, de = st.split(z)
+                last_step = max(float(np.abs(du).max()), float(np.abs(de).max()) * L_ref)
                 mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-12)
                 nu = 2.0
                 accepted = True
@@ -357,6 +399,11 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         message = (f"left {len(escapes)} saddle(s) along negative modes (lowest eigenvalue "
                    f"{min(e['eigenvalue'] for e in escapes):.3g}, energy "
                    f"{escapes[0]['energy_before']:.6g} -> {ev.energy:.6g})")
+    elif status == "ok" and n_neg_start:
+        message = (f"left an unstable start ({n_neg_start} negative mode(s), a saddle region) "
+                   f"along its negative modes; energy {history[0][0]:.6g} -> {ev.energy:.6g}, "
+                   "final state stable")
+    fz.close()
     timings["total"] = time.perf_counter() - t_start
     coll = np.zeros(0, dtype=int)
     if status == "collapsed":
@@ -367,22 +414,20 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         stress=None if stress is None else np.asarray(stress, dtype=float),
         converged=converged and status == "ok", status=status, message=message, n_iter=it,
         escapes=escapes, n_negative_modes=n_neg if n_neg is not None else None,
+        n_negative_start=n_neg_start,
         used_fallback=used_fallback, collapsed_cells=coll, history=history, timings=timings,
         solver=backend,
     )
 
 
-def _escape(st, Hs, s, fr, backend, opt):
+def _escape(st, Hs, s, fr, fz, opt):
     """Line search along the lowest eigenvector of the scaled Hessian; None if no descent."""
-    n = Hs.shape[0]
-    eye = sp.identity(n, format="csr")
     shift = max(10 * opt.zero_tol, 1e-8)
     F = None
     for _ in range(40):
-        F = solvers.factorize(Hs + shift * eye, backend)
+        F = fz.factorize(solvers.add_diagonal(Hs, shift))
         if F.inertia is None or F.inertia[1] == 0:
             break
-        F.free()
         shift *= 4.0
     try:
         w, V = spla.eigsh(Hs, k=1, sigma=-shift, which="LM", OPinv=F.operator(), tol=1e-8,
@@ -392,8 +437,6 @@ def _escape(st, Hs, s, fr, backend, opt):
         if len(exc.eigenvalues) == 0:
             return None
         lam, v = float(exc.eigenvalues[0]), exc.eigenvectors[:, 0]
-    finally:
-        F.free()
     if lam >= 0:
         return None
     dv = s * v

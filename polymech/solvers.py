@@ -105,44 +105,118 @@ class Factorization:
         pass
 
 
-class _Pardiso(Factorization):
-    backend = "pardiso"
+def diagonal_positions(A) -> np.ndarray | None:
+    """Positions of the diagonal entries in a CSR matrix's data, or None if one is missing."""
+    n = A.shape[0]
+    rows = np.repeat(np.arange(n), np.diff(A.indptr))
+    pos = np.flatnonzero(A.indices == rows)
+    return pos if len(pos) == n else None
 
-    def __init__(self, A):
+
+def add_diagonal(A, c, pos=None):
+    """A + c·I keeping A's sparsity pattern exactly (no pruning of explicit zeros), so that a
+    :class:`Factorizer` can reuse its symbolic analysis."""
+    pos = diagonal_positions(A) if pos is None else pos
+    if pos is None:
+        return (A + c * sp.identity(A.shape[0], format="csr")).tocsr()
+    B = sp.csr_matrix((A.data.copy(), A.indices, A.indptr), shape=A.shape)
+    B.data[pos] += c
+    return B
+
+
+def _upper(A):
+    """Upper triangle of a CSR matrix, explicit zeros kept (sp.triu may prune them)."""
+    A = sp.csr_matrix(A)
+    A.sort_indices()
+    n = A.shape[0]
+    rows = np.repeat(np.arange(n), np.diff(A.indptr))
+    keep = A.indices >= rows
+    indptr = np.zeros(n + 1, dtype=A.indptr.dtype)
+    np.cumsum(np.bincount(rows[keep], minlength=n), out=indptr[1:])
+    U = sp.csr_matrix((A.data[keep], A.indices[keep], indptr), shape=A.shape)
+    U.has_sorted_indices = True
+    return U
+
+
+class _PardisoHandle:
+    """One PARDISO instance: symbolic analysis kept for a fixed sparsity pattern."""
+
+    def __init__(self):
         import pypardiso
 
         available_backends()  # pins the MKL runtime path (see _have_pardiso)
-        t0 = time.perf_counter()
-        self.n = A.shape[0]
-        U = sp.triu(A, format="csr")
-        U.sort_indices()
         s = pypardiso.PyPardisoSolver(mtype=-2)
         s.set_iparm(1, 1)    # use the values below, defaults elsewhere
         s.set_iparm(2, 2)    # nested dissection (METIS)
-        s.set_iparm(8, 0)    # no internal refinement: polymech refines with Krylov steps
+        s.set_iparm(8, 0)    # no internal refinement: polymech refines itself
         s.set_iparm(10, 13)  # pivot perturbation 1e-13: shifted matrices here are regular
         s.set_iparm(11, 1)   # symmetric scaling
         s.set_iparm(13, 1)   # symmetric weighted matching (robust for indefinite systems)
         s.set_iparm(21, 1)   # Bunch–Kaufman 1x1 and 2x2 pivoting
-        s.set_iparm(24, 0)
-        s.set_iparm(25, 0)
-        s.set_iparm(35, 0)   # one-based indices (pypardiso converts)
-        s.factorize(U)
-        self._U, self._s = U, s
+        self.s = s
+        self.pattern = None
+
+    def factor(self, U):
+        n = U.shape[0]
+        same = (self.pattern is not None and self.pattern[0].shape == U.indptr.shape
+                and self.pattern[1].shape == U.indices.shape
+                and np.array_equal(self.pattern[0], U.indptr)
+                and np.array_equal(self.pattern[1], U.indices))
+        zero = np.zeros((n, 1))
+        if not same:
+            if self.pattern is not None:
+                self.release()
+            self.s.set_phase(11)
+            self.s._call_pardiso(U, zero)
+            self.pattern = (U.indptr.copy(), U.indices.copy())
+        self.s.set_phase(22)
+        self.s._call_pardiso(U, zero)
+        self.U = U
+        return same
+
+    def solve(self, b):
+        self.s.set_phase(33)
+        return self.s._call_pardiso(self.U, b)
+
+    def release(self):
+        if self.pattern is not None:
+            try:
+                self.s.free_memory(everything=True)
+            except Exception:  # pragma: no cover
+                pass
+        self.pattern = None
+
+    def __del__(self):  # the handle dies with the last factorization that uses it
+        self.release()
+
+
+class _Pardiso(Factorization):
+    backend = "pardiso"
+
+    def __init__(self, A, handle=None):
+        t0 = time.perf_counter()
+        self.n = A.shape[0]
+        U = _upper(A)
+        self._own = handle is None
+        self._h = handle or _PardisoHandle()
+        self.reused_analysis = self._h.factor(U)
+        s = self._h.s
         self.inertia = (int(s.get_iparm(22)), int(s.get_iparm(23)))
         self.perturbed = int(s.get_iparm(14))
+        self._gen = getattr(self._h, "gen", 0) + 1
+        self._h.gen = self._gen
         self.seconds = time.perf_counter() - t0
 
     def solve(self, b):
+        if self._h.gen != self._gen:
+            raise RuntimeError("this PARDISO factorization was superseded by a newer one")
         b = np.asarray(b, dtype=float)
-        x = self._s.solve(self._U, b)
+        x = self._h.solve(np.asfortranarray(b.reshape(self.n, -1)))
         return x.reshape(b.shape)
 
     def free(self):
-        try:
-            self._s.free_memory(everything=True)
-        except Exception:  # pragma: no cover
-            pass
+        if self._own:
+            self._h.release()
 
 
 class _SuperLU(Factorization):
@@ -188,12 +262,39 @@ class _Dense(Factorization):
 
 def factorize(A, backend="auto") -> Factorization:
     """Factorize a symmetric sparse matrix ``A`` (n, n) with the named backend."""
-    name = resolve_backend(backend)
-    cls = {"pardiso": _Pardiso, "superlu": _SuperLU, "dense": _Dense}[name]
-    try:
-        return cls(A)
-    except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
-        raise np.linalg.LinAlgError(f"{name} factorization failed: {exc}") from exc
+    if isinstance(backend, Factorizer):
+        return backend.factorize(A)
+    return Factorizer(backend).factorize(A)
+
+
+class Factorizer:
+    """Factorizes a sequence of matrices with one sparsity pattern, reusing the symbolic
+    analysis (PARDISO: ordering and symbolic factorization are done once).
+
+    A factorization from :meth:`factorize` stays valid until the next call of
+    :meth:`factorize` on the same factorizer (PARDISO keeps one numeric factorization per
+    handle); use separate factorizers for factorizations that must coexist.
+    """
+
+    def __init__(self, backend="auto"):
+        self.backend = resolve_backend(backend)
+        self._handle = None
+
+    def factorize(self, A) -> Factorization:
+        try:
+            if self.backend == "pardiso":
+                if self._handle is None:
+                    self._handle = _PardisoHandle()
+                return _Pardiso(A, self._handle)
+            return {"superlu": _SuperLU, "dense": _Dense}[self.backend](A)
+        except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+            raise np.linalg.LinAlgError(f"{self.backend} factorization failed: {exc}") from exc
+
+    def close(self):
+        """Release the solver memory now (factorizations made by this factorizer die)."""
+        if self._handle is not None:
+            self._handle.release()
+            self._handle = None
 
 
 def diag_scale(H) -> float:
@@ -226,20 +327,27 @@ class ModeCount:
     seconds: float = 0.0
 
 
-def count_modes(H, zero_tol=1e-9, backend="auto", need_zero=True) -> ModeCount:
-    """Count negative and (near-)zero eigenvalues of symmetric ``H`` via two factorizations."""
+def count_modes(H, zero_tol=1e-8, backend="auto", need_zero=True) -> ModeCount:
+    """Count negative and (near-)zero eigenvalues of symmetric ``H`` via two factorizations.
+
+    ``backend`` may be a backend name or a :class:`Factorizer`; the returned
+    ``factor_plus`` (of H + τI) is the factorizer's latest factorization.
+    """
     t0 = time.perf_counter()
     n = H.shape[0]
     tau = zero_tol * diag_scale(H)
-    eye = sp.identity(n, format="csr")
-    Fp = factorize(H + tau * eye, backend)
+    H = sp.csr_matrix(H)
+    dpos = diagonal_positions(H)
+    fz = backend if isinstance(backend, Factorizer) else Factorizer(backend)
+    n_below = None
+    if need_zero:
+        Fm = fz.factorize(add_diagonal(H, -tau, dpos))
+        n_below = None if Fm.inertia is None else Fm.inertia[1]
+    Fp = fz.factorize(add_diagonal(H, tau, dpos))
     n_neg = None if Fp.inertia is None else Fp.inertia[1]
     n_zero = None
-    if need_zero:
-        Fm = factorize(H - tau * eye, backend)
-        if Fm.inertia is not None and n_neg is not None:
-            n_zero = Fm.inertia[1] - n_neg
-        Fm.free()
+    if need_zero and n_below is not None and n_neg is not None:
+        n_zero = n_below - n_neg
     if (n_neg is None or (need_zero and n_zero is None)) and n <= 4000:
         w = np.linalg.eigvalsh(H.toarray())
         n_neg = int((w < -tau).sum())
@@ -255,9 +363,9 @@ class SolveReport:
     ----------
     backend : str
     null_fraction : ndarray (k,)
-        ‖Π_null b‖ / ‖b‖ per right-hand side (the part of b the pseudo-inverse ignores).
+        ‖Π_null b_j‖ / ‖B‖_F per right-hand side (the part the pseudo-inverse ignores).
     residual : ndarray (k,)
-        ‖Π_range b − H x‖ / ‖b‖ after the solve.
+        ‖Π_range b_j − H x_j‖ / ‖B‖_F after the solve.
     iterations : list of int
         Krylov iterations per right-hand side (both passes).
     method : str
@@ -303,7 +411,7 @@ def pinv_solve(H, B, F: Factorization, tau, singular=True, rtol=1e-13, maxiter=3
     With b_N = filter(b) (:func:`null_filter`) the solve is iterated refinement
     x ← x + F⁻¹(b − b_N − Hx), which contracts every range component by τ/(λ+τ) per step and
     stops when the residual stagnates; finally x ← x − filter(x). The reported null fraction
-    is ‖b_N‖/‖b‖.
+    is ‖b_N‖/‖B‖_F.
     """
     B = np.asarray(B, dtype=float)
     if B.ndim == 1:
@@ -314,10 +422,12 @@ def pinv_solve(H, B, F: Factorization, tau, singular=True, rtol=1e-13, maxiter=3
     res = np.zeros(k)
     its = []
     ok = True
+    # fractions are relative to the whole right-hand side (Frobenius norm): a column that is
+    # zero by symmetry (pure noise) must not look like a large null-space fraction
+    nb = float(np.linalg.norm(B))
     for j in range(k):
         b = B[:, j]
-        nb = np.linalg.norm(b)
-        if nb == 0:
+        if nb == 0 or not b.any():
             its.append(0)
             continue
         if singular:

@@ -93,11 +93,53 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
     return mesh
 
 
+def _sniff_vtk(path, ext):
+    with open(path, "rb") as fh:
+        head = fh.read(256).lstrip()
+    if ext == ".vtk":
+        if not head.startswith(b"# vtk DataFile"):
+            raise MeshError(f"{path}: not a readable VTK file (no '# vtk DataFile' header)")
+    elif not (head.startswith(b"<?xml") or head.startswith(b"<VTKFile")):
+        raise MeshError(f"{path}: not a readable VTK XML file (no XML header)")
+
+
+class _QuietVTK:
+    """Keep VTK's own error printing off stderr; errors become MeshError instead."""
+
+    def __enter__(self):
+        import warnings
+
+        from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
+
+        self._warn = warnings.catch_warnings()
+        self._warn.__enter__()
+        warnings.simplefilter("ignore")
+        self._prev = vtkObject.GetGlobalWarningDisplay()
+        vtkObject.GlobalWarningDisplayOff()
+        self._verb = vtkLogger.GetCurrentVerbosityCutoff()
+        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
+        logging.getLogger("pyvista").disabled = True
+        logging.getLogger().disabled = True
+        return self
+
+    def __exit__(self, *exc):
+        from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
+
+        vtkObject.SetGlobalWarningDisplay(self._prev)
+        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_WARNING)
+        logging.getLogger("pyvista").disabled = False
+        logging.getLogger().disabled = False
+        self._warn.__exit__(*exc)
+        return False
+
+
 def _read_vtk(path):
     import pyvista as pv
 
+    _sniff_vtk(path, os.path.splitext(path)[1].lower())
     try:
-        grid = pv.read(path)
+        with _QuietVTK():
+            grid = pv.read(path)
     except Exception as exc:  # VTK raises a zoo of types
         raise MeshError(f"{path}: not a readable VTK file ({type(exc).__name__}: "
                         f"{str(exc).strip().splitlines()[0] if str(exc).strip() else 'unknown'})"

@@ -1,0 +1,128 @@
+"""The command line as a user meets it: the README's check, JSON, exit codes, one-line errors."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from polymech.cli import main
+
+EXE = [sys.executable, "-m", "polymech.cli"]
+
+
+def run(args, cwd):
+    return subprocess.run(EXE + args, cwd=cwd, capture_output=True, text=True)
+
+
+def test_new_user_check(tmp_path):
+    """polymech generate hexagonal --nx 8 --ny 8 -o hex.vtu && polymech moduli hex.vtu ... --json"""
+    p = run(["generate", "hexagonal", "--nx", "8", "--ny", "8", "-o", "hex.vtu"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout == ""
+    p = run(["moduli", "hex.vtu", "--p0", "3.0", "--r", "0.1", "--json"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)  # exactly one JSON object on stdout
+    assert round(out["relaxed"]["G"], 5) == 0.05160
+    assert round(out["relaxed"]["K"], 5) == 1.19160
+    assert round(out["affine"]["G"], 5) == 0.07740
+    for key in ("affine", "relaxed", "energy", "area", "max_force", "stress", "n_cells",
+                "n_vertices", "n_zero_modes", "n_negative_modes", "n_t1", "timings", "status"):
+        assert key in out
+    assert out["status"] == "ok" and out["n_cells"] == 64 and out["n_vertices"] == 128
+    assert set(out["relaxed"]) == {"C", "G", "K", "Y", "nu", "G_xy"}
+
+
+def test_results_file_and_reuse(tmp_path):
+    assert main(["generate", "voronoi", "--cells", "40", "--seed", "4", "-o",
+                 str(tmp_path / "v.vtu")]) == 0
+    code = main(["moduli", str(tmp_path / "v.vtu"), "--p0", "3.0", "--r", "1", "--no-relax", "-o",
+                 str(tmp_path / "res.h5")])
+    assert code in (0, 3)
+    import h5py
+
+    with h5py.File(tmp_path / "res.h5") as f:
+        assert f.attrs["schema"] == "polymech-results"
+        assert f["mesh/vertices"].shape == (80, 2)
+        assert f["fields/nonaffine/xy"].shape == (80, 2)
+        assert f["moduli/relaxed/C"].shape == (3, 3)
+        assert "G" in f["moduli/relaxed"].attrs
+        assert f["parameters"].attrs["p0"] == 3.0
+    # the results file is a mesh input
+    assert main(["check", str(tmp_path / "res.h5")]) == 0
+
+
+def test_flagged_state_exit_code_3(tmp_path, capsys):
+    main(["generate", "hexagonal", "--nx", "2", "--ny", "2", "-o", str(tmp_path / "h.vtu")])
+    capsys.readouterr()
+    code = main(["moduli", str(tmp_path / "h.vtu"), "--p0", "0", "--r", "1", "--json"])
+    assert code == 3
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["status"] == "collapsed" and out["relaxed"]["G"] is None
+    assert "collapsed" in cap.err
+
+
+@pytest.mark.parametrize("args, match", [
+    (["moduli", "missing.vtu", "--p0", "3", "--r", "1"], "no such file"),
+    (["moduli", "h.vtu", "--p0", "x", "--r", "1"], "must be a number"),
+    (["moduli", "h.vtu", "--p0", "nan", "--r", "1"], "finite"),
+    (["moduli", "h.vtu", "--r", "1"], "both p0 and r"),
+    (["moduli", "h.vtu", "--p0", "3", "--r", "-1"], "r must be >= 0"),
+    (["moduli", "h.vtu", "--p0", "3", "--r", "1", "--solver", "magic"], "unknown solver"),
+    (["generate", "hexagonal", "--nx", "3", "--ny", "2", "-o", "x.vtu"], "even"),
+    (["generate", "voronoi", "--cells", "0", "-o", "x.vtu"], ">= 1"),
+    (["generate", "phi", "--nx", "2", "--ny", "2", "--phi", "2.2", "-o", "x.vtu"], "--h"),
+    (["meanfield", "--p0", "3"], "required"),
+    (["frobnicate"], "invalid choice"),
+    (["moduli", "bad.vtu", "--p0", "3", "--r", "1"], "not a readable"),
+])
+def test_bad_input_one_line_exit_2(tmp_path, args, match):
+    main(["generate", "hexagonal", "--nx", "2", "--ny", "2", "-o", str(tmp_path / "h.vtu")])
+    (tmp_path / "bad.vtu").write_text("this is not a mesh\n")
+    p = run(args, tmp_path)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, p.stderr
+    assert "Traceback" not in p.stderr
+    assert match in lines[0], lines[0]
+
+
+def test_meanfield_json(capsys):
+    assert main(["meanfield", "--p0", "3", "--r", "0.1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {"G", "K", "Y", "nu", "a", "p", "regime", "affine"}
+    assert out["regime"] == "incompatible"
+    np.testing.assert_allclose(out["G"], 0.0516018789775661, rtol=1e-12)
+    np.testing.assert_allclose(out["affine"]["G"], 1.5 * out["G"], rtol=1e-14)
+    assert main(["meanfield", "--p0", "4.2", "--r", "0.1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["regime"] == "compatible" and out["G"] == 0 and out["K"] == 1
+    assert "G" not in out["affine"] and len(out["affine"]["G_range"]) == 2
+
+
+def test_generate_all_kinds(tmp_path):
+    from polymech.io import read_mesh
+
+    for args in (["hexagonal", "--nx", "4", "--ny", "2"],
+                 ["tilted", "--nx", "4", "--ny", "2", "--tilt", "0.3"],
+                 ["phi", "--nx", "2", "--ny", "2", "--phi", "2.3", "--h", "0.8", "--w", "1.2"],
+                 ["phi", "--nx", "2", "--ny", "2", "--phi", "2.3", "--p0", "4.2", "--branch", "-1"],
+                 ["voronoi", "--cells", "30", "--seed", "1"]):
+        out = str(tmp_path / f"{args[0]}.vtu")
+        assert main(["generate", *args, "-o", out]) == 0
+        m = read_mesh(out)
+        assert m.periodic and m.n_cells > 0
+
+
+def test_fixed_box_reports_stress(tmp_path, capsys):
+    main(["generate", "hexagonal", "--nx", "4", "--ny", "4", "-o", str(tmp_path / "h.vtu")])
+    capsys.readouterr()
+    assert main(["moduli", str(tmp_path / "h.vtu"), "--p0", "3", "--r", "0.1", "--fixed-box",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    # unit-area hexagons at p0 = 3 are under tension: sigma is reported, not zeroed
+    assert out["stress"][0] > 1e-3 and abs(out["stress"][0] - out["stress"][1]) < 1e-12
+    assert out["area"] == pytest.approx(16.0)

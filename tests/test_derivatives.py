@@ -1,0 +1,152 @@
+"""Central finite differences confirm every analytic derivative, on disordered meshes with random
+per-cell parameters, non-zero line tension and a tilted box."""
+
+import numpy as np
+import pytest
+
+import polymech as pm
+from polymech.box import deformation_gradient
+from conftest import random_model
+
+H_FD = 1e-5
+
+
+def _state(mesh, u=None, e=None):
+    F = deformation_gradient(np.zeros(3) if e is None else e)
+    v = mesh.vertices @ F.T + (0 if u is None else u.reshape(-1, 2))
+    return mesh.with_geometry(v, mesh.box @ F.T)
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / np.abs(b).max()
+
+
+@pytest.fixture(params=[0, 1])
+def setup(request, disordered):
+    model = random_model(disordered, seed=request.param)
+    return disordered, model, model.evaluate(disordered)
+
+
+def test_gradient(setup):
+    mesh, model, ev = setup
+    n = 2 * mesh.n_vertices
+    g = np.empty(n)
+    for i in range(n):
+        d = np.zeros(n)
+        d[i] = H_FD
+        g[i] = (model.energy(_state(mesh, u=d)) - model.energy(_state(mesh, u=-d))) / (2 * H_FD)
+    assert _rel(g, ev.gradient.ravel()) < 1e-6
+
+
+def test_hessian_and_symmetry(setup):
+    mesh, model, ev = setup
+    n = 2 * mesh.n_vertices
+    H = ev.hessian.toarray()
+    np.testing.assert_array_equal(H, H.T)
+    Hfd = np.empty((n, n))
+    for i in range(n):
+        d = np.zeros(n)
+        d[i] = H_FD
+        gp = model.evaluate(_state(mesh, u=d), order=1, mixed=False).gradient.ravel()
+        gm = model.evaluate(_state(mesh, u=-d), order=1, mixed=False).gradient.ravel()
+        Hfd[:, i] = (gp - gm) / (2 * H_FD)
+    assert _rel(Hfd, H) < 1e-6
+
+
+def test_mixed_derivative_xi(setup):
+    mesh, model, ev = setup
+    Xi = np.empty_like(ev.xi)
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = H_FD
+        gp = model.evaluate(_state(mesh, e=e), order=1, mixed=False).gradient.ravel()
+        gm = model.evaluate(_state(mesh, e=-e), order=1, mixed=False).gradient.ravel()
+        Xi[:, k] = (gp - gm) / (2 * H_FD)
+    assert _rel(Xi, ev.xi) < 1e-6
+
+
+def test_strain_derivatives(setup):
+    mesh, model, ev = setup
+    h = 1e-4
+    E = lambda e: model.energy(_state(mesh, e=np.asarray(e, dtype=float)))  # noqa: E731
+    I3 = np.eye(3)
+    dE = np.array([(E(h * I3[k]) - E(-h * I3[k])) / (2 * h) for k in range(3)])
+    assert _rel(dE, ev.dE_de) < 1e-6
+    d2 = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            ea, eb = h * I3[a], h * I3[b]
+            d2[a, b] = (E(ea + eb) - E(ea - eb) - E(eb - ea) + E(-ea - eb)) / (4 * h * h)
+    assert _rel(d2, ev.d2E_de2) < 1e-6
+
+
+def test_open_patch_derivatives():
+    """The same kernels on an open mesh (no box, boundary edges with one cell)."""
+    hexm = pm.generate.hexagonal(4, 4)
+    cells = [hexm.corner_positions()[hexm.offsets[c]:hexm.offsets[c + 1]] for c in range(6)]
+    patch = pm.PolygonMesh.from_polygons(cells).validate()
+    rng = np.random.default_rng(5)
+    patch = patch.with_geometry(patch.vertices + 0.05 * rng.standard_normal(patch.vertices.shape))
+    model = random_model(patch, seed=4)
+    ev = model.evaluate(patch)
+    n = 2 * patch.n_vertices
+    Hfd = np.empty((n, n))
+    for i in range(n):
+        d = np.zeros(n)
+        d[i] = H_FD
+        gp = model.evaluate(patch.with_geometry(patch.vertices + d.reshape(-1, 2)), order=1,
+                            mixed=False).gradient.ravel()
+        gm = model.evaluate(patch.with_geometry(patch.vertices - d.reshape(-1, 2)), order=1,
+                            mixed=False).gradient.ravel()
+        Hfd[:, i] = (gp - gm) / (2 * H_FD)
+    assert _rel(Hfd, ev.hessian.toarray()) < 1e-6
+
+
+def test_energy_invariant_under_translation_and_rotation(disordered):
+    model = random_model(disordered, seed=2)
+    E0 = model.energy(disordered)
+    t = np.array([123.4, -56.7])
+    moved = disordered.with_geometry(disordered.vertices + t)
+    np.testing.assert_allclose(model.energy(moved), E0, rtol=1e-12)
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s], [s, c]])
+    rot = disordered.with_geometry(disordered.vertices @ R.T, disordered.box @ R.T)
+    np.testing.assert_allclose(model.energy(rot), E0, rtol=1e-12)
+    # gradient rotates, Hessian is conjugated
+    g0 = model.evaluate(disordered).gradient
+    g1 = model.evaluate(rot).gradient
+    np.testing.assert_allclose(g1, g0 @ R.T, atol=1e-11 * np.abs(g0).max())
+    ev = model.evaluate(disordered)
+    # total force vanishes (translation invariance) and Xi is orthogonal to translations
+    np.testing.assert_allclose(ev.gradient.sum(axis=0), 0, atol=1e-11)
+    np.testing.assert_allclose(ev.xi.reshape(-1, 2, 3).sum(axis=0), 0, atol=1e-10)
+
+
+def test_energy_change_is_accurate(disordered):
+    model = random_model(disordered, seed=3)
+    Y = disordered.corner_positions()
+    rng = np.random.default_rng(0)
+    asm = model.assembler
+    for scale in (1e-2, 1e-5):
+        dY = scale * rng.standard_normal(Y.shape)
+        np.testing.assert_allclose(asm.energy_change(Y, dY), asm.energy(Y + dY) - asm.energy(Y),
+                                   rtol=1e-6)
+    # far below the rounding of E itself, the change is still exact to first order
+    dY = 1e-12 * rng.standard_normal(Y.shape)
+    g = model.evaluate(disordered, order=1, mixed=False)
+    # first-order prediction from the per-corner displacement of each vertex copy is not a
+    # vertex field here, so compare with a vertex displacement instead
+    du = 1e-12 * rng.standard_normal(disordered.vertices.shape)
+    dY = du[disordered.indices]
+    pred = float((g.gradient * du).sum())
+    np.testing.assert_allclose(asm.energy_change(Y, dY), pred, rtol=1e-6)
+
+
+def test_large_coordinates_do_not_lose_digits(disordered):
+    model = random_model(disordered, seed=1)
+    far = disordered.with_geometry(disordered.vertices + 1e6)
+    a = model.evaluate(disordered)
+    b = model.evaluate(far)
+    assert _rel(b.hessian.toarray(), a.hessian.toarray()) < 1e-8
+    assert _rel(b.xi, a.xi) < 1e-8
+    assert _rel(b.d2E_de2, a.d2E_de2) < 1e-8

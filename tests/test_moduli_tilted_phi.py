@@ -1,0 +1,61 @@
+"""Tilted and φ-family meshes: box relaxation restores the hexagonal moduli in the incompatible
+regime; in the compatible regime the affine shear modulus of a φ ground state is the seed's
+r (l1 + 2 l2 (cos²φ − sin²φ))²."""
+
+import numpy as np
+import pytest
+
+import polymech as pm
+from polymech import meanfield as mf
+
+
+def _rel(a, b):
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+@pytest.mark.parametrize("tilt", [0.2, -0.45])
+@pytest.mark.parametrize("p0, r", [(3.0, 0.1), (1.0, 1.0), (3.6, 0.01)])
+def test_tilted_relaxes_to_hexagonal_moduli(tilt, p0, r):
+    mesh = pm.generate.tilted(6, 4, tilt)
+    res = pm.compute_moduli(pm.Model.vertex_model(mesh, p0, r), mesh)
+    assert res.status == "ok", res.message
+    m = mf.mean_field(p0, r)
+    for key in ("G", "K", "Y", "nu"):
+        assert _rel(getattr(res.relaxed, key), float(getattr(m, key))) < 1e-8, key
+    assert _rel(res.affine.G, float(m.G_aff)) < 1e-8
+    np.testing.assert_allclose(res.mesh.cell_areas(), float(m.a), rtol=1e-9)
+
+
+@pytest.mark.parametrize("phi, h, w", [(2.3, 0.8, 1.3), (1.9, 1.2, 0.9)])
+def test_phi_mesh_incompatible_relaxes_to_hexagons(phi, h, w):
+    p0, r = 3.2, 0.5
+    mesh = pm.generate.phi_lattice(4, 4, phi, h, w)
+    res = pm.compute_moduli(pm.Model.vertex_model(mesh, p0, r), mesh)
+    assert res.status == "ok", res.message
+    m = mf.mean_field(p0, r)
+    for key in ("G", "K", "Y", "nu"):
+        assert _rel(getattr(res.relaxed, key), float(getattr(m, key))) < 1e-8, key
+
+
+@pytest.mark.parametrize("p0", [4.0, 4.6])
+@pytest.mark.parametrize("phi", [2.2, 2.35, 1.95])
+@pytest.mark.parametrize("branch", [1, -1])
+@pytest.mark.parametrize("r", [0.1, 1.0])
+def test_phi_ground_state_affine_shear(p0, phi, branch, r):
+    s = mf.compatible_shape(p0, phi, branch)
+    if not np.isfinite(s["h"]):
+        pytest.skip("no such shape")
+    mesh = pm.generate.phi_lattice(4, 2, phi, float(s["h"]), float(s["w"]))
+    model = pm.Model.vertex_model(mesh, p0, r)
+    assert model.energy(mesh) < 1e-25  # already a compatible ground state
+    res = pm.compute_moduli(model, mesh)
+    assert res.status == "ok", res.message
+    G_aff = float(mf.compatible_affine_shear(p0, r, phi, branch))
+    l1, l2 = float(s["l1"]), float(s["l2"])
+    np.testing.assert_allclose(G_aff, r * (l1 + 2 * l2 * (np.cos(phi) ** 2 - np.sin(phi) ** 2)) ** 2)
+    assert _rel(res.affine.G, G_aff) < 1e-8, (res.affine.G, G_aff)
+    assert abs(res.affine.K - (1 + r * p0**2 / 4)) < 1e-8
+    # relaxed: the family absorbs the strain
+    assert abs(res.relaxed.G) < 1e-8 and abs(res.relaxed.Y) < 1e-8
+    assert abs(res.relaxed.K - 1) < 1e-8 and abs(res.relaxed.nu - 1) < 1e-8
+    assert res.n_zero_modes > 2

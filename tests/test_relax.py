@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+import polymech as pm
+from polymech import meanfield as mf
+
+
+def test_newton_converges_quadratically_to_force_and_stress_1e_10():
+    mesh = pm.generate.tilted(6, 6, 0.35)
+    model = pm.Model.vertex_model(mesh, 3.3, 0.2)
+    r = pm.relax(model, mesh)
+    assert r.status == "ok"
+    assert r.max_force <= 1e-10 and np.abs(r.stress).max() <= 1e-10
+    assert r.n_iter < 25
+    forces = [h[1] + h[2] for h in r.history]
+    # the last steps gain orders of magnitude each (quadratic convergence)
+    assert forces[-2] < 1e-6 * forces[-4] or forces[-2] < 1e-13
+
+
+def test_fixed_box_keeps_box_and_reports_stress():
+    mesh = pm.generate.hexagonal(4, 4)
+    model = pm.Model.vertex_model(mesh, 3.0, 0.1)
+    r = pm.relax(model, mesh, box=False)
+    assert r.status == "ok"
+    np.testing.assert_array_equal(r.mesh.box, mesh.box)
+    m = mf.mean_field(3.0, 0.1)
+    assert r.stress[0] > 0  # tensile: the unit-area cells want to shrink to a < 1
+    assert float(m.a) < 1
+
+
+def test_collapse_is_detected_and_bounded():
+    mesh = pm.generate.hexagonal(4, 4)
+    model = pm.Model.vertex_model(mesh, 0.0, 1.0)  # r > 2/p*^2 at p0 = 0: collapse
+    r = pm.relax(model, mesh)
+    assert r.status == "collapsed"
+    assert len(r.collapsed_cells) == mesh.n_cells
+    assert "collapsed" in r.message and r.n_iter < 50
+
+
+def test_saddle_escape_from_exact_symmetric_saddle():
+    """Fixed box, p0 > p*: the regular lattice of the right size is an exact stationary point
+    with negative modes; Newton alone would stay, the escape leaves it."""
+    mesh = pm.generate.hexagonal(4, 4)
+    model = pm.Model.vertex_model(mesh, 4.2, 0.2)
+    r = pm.relax(model, mesh, box=False)
+    assert r.status == "ok"
+    assert r.escapes and r.escapes[0]["eigenvalue"] < 0
+    assert r.energy < 1e-20
+    assert r.n_negative_modes == 0
+    off = pm.relax(model, mesh, box=False, escape_saddles=False)
+    assert off.energy > 0.1  # stuck on the saddle
+
+
+def test_far_start_uses_the_fallback_or_converges():
+    mesh = pm.generate.hexagonal(4, 4)
+    rng = np.random.default_rng(3)
+    far = mesh.with_geometry(mesh.vertices + 0.12 * rng.standard_normal(mesh.vertices.shape))
+    model = pm.Model.vertex_model(far, 3.0, 0.5)
+    r = pm.relax(model, far)
+    assert r.status == "ok", r.message
+    np.testing.assert_allclose(r.mesh.cell_areas(), float(mf.mean_field(3.0, 0.5).a), rtol=1e-9)
+
+
+def test_lbfgs_fallback_alone_reaches_the_minimum_basin():
+    from polymech.relax import _State, _lbfgs
+
+    mesh = pm.generate.hexagonal(4, 2)
+    model = pm.Model.vertex_model(mesh, 3.0, 0.5)
+    st = _State(model, mesh, True)
+    out = _lbfgs(st, model.assembler)
+    ev = model.evaluate(out, order=1)
+    assert np.abs(ev.gradient).max() < 1e-5
+    np.testing.assert_allclose(out.cell_areas(), float(mf.mean_field(3.0, 0.5).a), rtol=1e-5)

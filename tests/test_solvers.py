@@ -1,0 +1,80 @@
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import polymech as pm
+from polymech import solvers
+from polymech.moduli import free_dofs, schur_moduli
+
+BACKENDS = solvers.available_backends()
+
+
+def _hessian(p0, r, nx=4, ny=4):
+    mesh = pm.generate.hexagonal(nx, ny)
+    model = pm.Model.vertex_model(mesh, p0, r)
+    res = pm.relax(model, mesh)
+    ev = model.evaluate(res.mesh)
+    fr = free_dofs(res.mesh)
+    return model, res.mesh, ev.hessian[fr][:, fr].tocsr(), ev.xi[fr]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_inertia_counts_match_dense_eigenvalues(backend):
+    rng = np.random.default_rng(0)
+    n = 120
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    lam = np.concatenate([[-2.0, -1e-3], np.zeros(17), rng.uniform(0.1, 3.0, n - 19)])
+    A = sp.csr_matrix((Q * lam) @ Q.T)
+    mc = solvers.count_modes(A, zero_tol=1e-8, backend=backend)
+    assert mc.n_negative == 2
+    assert mc.n_zero == 17
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("p0", [3.0, 4.2])
+def test_backends_agree_with_dense_pseudo_inverse(backend, p0):
+    model, mesh, H, Xi = _hessian(p0, 0.3)
+    Hd = H.toarray()
+    w, V = np.linalg.eigh(Hd)
+    keep = np.abs(w) > 1e-8 * np.abs(w).max()
+    Hplus = (V[:, keep] / w[keep]) @ V[:, keep].T
+    ref = Hplus @ Xi
+    mc = solvers.count_modes(H, 1e-8, backend)
+    assert mc.n_zero == int((~keep).sum())
+    X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=mc.n_zero > 0)
+    np.testing.assert_allclose(Xi.T @ X, Xi.T @ ref, rtol=1e-9, atol=1e-12)
+    # the solution has no null-space component (minimal norm, like the pseudo-inverse)
+    null = V[:, ~keep]
+    if null.size:
+        assert np.abs(null.T @ X).max() < 1e-6 * np.abs(X).max()
+    np.testing.assert_allclose(X, ref, atol=1e-7 * np.abs(ref).max())
+
+
+def test_noise_in_the_null_space_is_measured_and_dropped():
+    model, mesh, H, Xi = _hessian(4.2, 0.3)
+    Hd = H.toarray()
+    w, V = np.linalg.eigh(Hd)
+    null = V[:, np.abs(w) < 1e-8]
+    assert null.shape[1] > 10
+    noise = 1e-4 * np.linalg.norm(Xi) * null[:, :1] @ np.ones((1, 3)) / np.sqrt(3)
+    mc = solvers.count_modes(H, 1e-8, "auto")
+    X0, _ = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau)
+    X1, rep = solvers.pinv_solve(H, Xi + noise, mc.factor_plus, mc.tau)
+    np.testing.assert_allclose(rep.null_fraction, 1e-4 / np.sqrt(3), rtol=1e-3)
+    # 1e-4 of noise leaves less than 1e-6 in the solution
+    np.testing.assert_allclose(X1, X0, atol=1e-6 * np.abs(X0).max())
+
+
+def test_schur_moduli_agree_across_backends():
+    mesh = pm.generate.voronoi(30, seed=11)
+    model = pm.Model.vertex_model(mesh, 3.0, 0.5)
+    state = mesh  # not a minimum: compare the algebra only
+    out = [schur_moduli(model, state, solver=b, force_tol=np.inf) for b in BACKENDS]
+    for o in out[1:]:
+        np.testing.assert_allclose(o.relaxed.C, out[0].relaxed.C, rtol=1e-9, atol=1e-12)
+        assert o.n_negative_modes == out[0].n_negative_modes
+
+
+def test_unknown_backend_is_a_clear_error():
+    with pytest.raises(pm.ParameterError, match="unknown solver"):
+        solvers.resolve_backend("magic")
