@@ -45,7 +45,7 @@ class ElementSet:
     pos: np.ndarray  # (n, m) CSR corner positions
     verts: np.ndarray  # (n, m) vertex ids
     terms: tuple
-    slots: np.ndarray | None = None  # (n, m, m, 2, 2) flattened CSR data slots
+    slots: np.ndarray | None = None  # (n, m, m) CSR data slot of each vertex-pair block
 
     @property
     def m(self) -> int:
@@ -107,25 +107,54 @@ class Assembler:
     def _dofs(verts):
         return (2 * verts[..., None] + np.arange(2)).astype(np.int64)  # (n, m, 2)
 
-    def _keys(self, s, lo, hi):
-        d = self._dofs(s.verts[lo:hi])
-        rows = np.broadcast_to(d[:, :, None, :, None], d.shape[:2] + (s.m, 2, 2))
-        cols = np.broadcast_to(d[:, None, :, None, :], d.shape[:2] + (s.m, 2, 2))
-        return (rows * self.n_dof + cols).ravel()
-
     def _build_pattern(self):
-        keys = [self._keys(s, 0, len(s.ids)) for s in self.sets]
-        if not keys:
+        """CSR pattern from the unique coupled vertex pairs (a, b); every pair owns the 2×2
+        block of entries (2a+α, 2b+β). Row 2a+α holds, for each neighbour b of a in
+        ascending order, columns 2b and 2b+1, so the data slot of a local entry is
+        ``base[a, b] + α · 2 deg(a) + β`` with ``base = 4 cumdeg(a) + 2 rank(b | a)``."""
+        if not self.sets:
             raise ValueError("a model needs at least one energy term")
-        uniq = np.unique(np.concatenate(keys))
-        dtype = np.int32 if len(uniq) < 2**31 - 1 else np.int64
+        V = self.topology.n_vertices
+        keys = []
+        for s in self.sets:
+            vi = s.verts[:, :, None]
+            vj = s.verts[:, None, :]
+            keys.append((vi * V + vj).ravel())
+        srt = np.sort(np.concatenate(keys))
+        uniq = srt[np.concatenate([[True], srt[1:] != srt[:-1]])]  # (np.unique hashes: slow)
+        a = uniq // V
+        b = uniq % V
+        deg = np.bincount(a, minlength=V)
+        cum = np.concatenate([[0], np.cumsum(deg)])
+        rank = np.arange(len(uniq)) - cum[a]
+        base_pair = 4 * cum[a] + 2 * rank
+        nnz = 4 * len(uniq)
+        dtype = np.int32 if nnz < 2**31 - 1 else np.int64
         for s, k in zip(self.sets, keys):
-            s.slots = np.searchsorted(uniq, k).astype(dtype)
-        rows = uniq // self.n_dof
-        cols = (uniq % self.n_dof).astype(dtype)
-        indptr = np.zeros(self.n_dof + 1, dtype=dtype)
-        np.cumsum(np.bincount(rows, minlength=self.n_dof), out=indptr[1:])
-        self._pattern = (indptr, cols, len(uniq))
+            pos = np.searchsorted(uniq, k)
+            s.slots = base_pair[pos].astype(dtype).reshape(len(s.ids), s.m, s.m)
+        self._deg2 = (2 * deg).astype(dtype)
+        # CSR arrays
+        rows_deg = np.repeat(2 * deg, 2)  # entries per dof row
+        indptr = np.zeros(2 * V + 1, dtype=dtype)
+        np.cumsum(rows_deg, out=indptr[1:])
+        # columns: for each pair block, row 2a gets (2b, 2b+1) at base, row 2a+1 at base + 2deg
+        cols = np.empty(nnz, dtype=dtype)
+        c0 = (2 * b).astype(dtype)
+        for alpha in (0, 1):
+            off = base_pair + alpha * 2 * deg[a]
+            cols[off] = c0
+            cols[off + 1] = c0 + 1
+        self._pattern = (indptr, cols, nnz)
+
+    def _slots(self, s, lo, hi):
+        """Data slots of the local Hessian entries of elements lo:hi, flattened in the
+        (n, m, 2, m, 2) order of the local blocks."""
+        base = s.slots[lo:hi][:, :, None, :, None]
+        d2 = self._deg2[s.verts[lo:hi]][:, :, None, None, None]
+        alpha = np.arange(2, dtype=base.dtype)[:, None, None]
+        beta = np.arange(2, dtype=base.dtype)
+        return (base + alpha * d2 + beta).ravel()  # (n, m, 2, m, 2) like the local blocks
 
     @property
     def nnz(self) -> int:
@@ -215,16 +244,16 @@ class Assembler:
                 dofs = self._dofs(s.verts[lo:hi]).ravel()
                 grad += np.bincount(dofs, loc.gradient.ravel(), minlength=n)
                 if order >= 2:
-                    cnt = (hi - lo) * m * m * 4
-                    data += np.bincount(s.slots[lo * m * m * 4: lo * m * m * 4 + cnt],
-                                        loc.hessian.ravel(), minlength=len(data))
+                    data += np.bincount(self._slots(s, lo, hi), loc.hessian.ravel(),
+                                        minlength=len(data))
                 if mixed:
                     X = Y if reference is None else reference[s.pos[lo:hi]]
-                    dX = strain_displacements(centred(X))  # (n, m, 2, 3)
-                    dE += np.einsum("nia,niam->m", loc.gradient, dX)
+                    nb = hi - lo
+                    dX = strain_displacements(centred(X)).reshape(nb, 2 * m, 3)
+                    dE += loc.gradient.reshape(-1) @ dX.reshape(-1, 3)
                     if order >= 2:
-                        xl = np.einsum("nijab,njbm->niam", loc.hessian, dX)
-                        d2E += np.einsum("ciam,cian->mn", dX, xl)
+                        xl = np.matmul(loc.hessian.reshape(nb, 2 * m, 2 * m), dX)
+                        d2E += dX.reshape(-1, 3).T @ xl.reshape(-1, 3)
                         for k in range(3):
                             xi[:, k] += np.bincount(dofs, xl[..., k].ravel(), minlength=n)
         hess = None

@@ -20,7 +20,8 @@ Perimeter, with :math:`\mathbf e_i=\mathbf r_{i+1}-\mathbf r_i`, :math:`L_i=|\ma
     P=\sum_i L_i,\qquad \frac{\partial P}{\partial \mathbf r_i}=\mathbf t_{i-1}-\mathbf t_i,\qquad
     \frac{\partial^2 L_i}{\partial \mathbf e_i^2}=\frac{I-\mathbf t_i\mathbf t_i^{\mathsf T}}{L_i}.
 
-Local Hessians are laid out as (n, k, k, 2, 2): ``h[c, i, j, a, b]`` = ∂²/∂r_i^a ∂r_j^b.
+Local Hessians are laid out as (n, k, 2, k, 2): ``h[c, i, a, j, b]`` = ∂²/∂r_i^a ∂r_j^b, so
+``h.reshape(n, 2k, 2k)`` is each element's Hessian as a matrix (batched BLAS applies).
 """
 
 from __future__ import annotations
@@ -68,26 +69,29 @@ def polygon_perimeter_gradient(t):
 
 
 def add_area_hessian(h, coef):
-    """h += coef · ∂²A (the constant ±½R blocks); ``h`` (n, k, k, 2, 2), ``coef`` (n,)."""
+    """h += coef · ∂²A (the constant ±½R blocks); ``h`` (n, k, 2, k, 2), ``coef`` (n,)."""
     k = h.shape[1]
     i = np.arange(k)
     j = (i + 1) % k
-    blk = 0.5 * coef[:, None, None, None] * ROT
-    h[:, i, j] += blk
-    h[:, j, i] -= blk
+    blk = 0.5 * coef[None, :, None, None] * ROT  # (1, n, 2, 2), broadcast over the k sides
+    # h[:, i, :, j, :] has shape (k, n, 2, 2): advanced indices split by a slice come first
+    h[:, i, :, j, :] += blk
+    h[:, j, :, i, :] -= blk
 
 
 def add_perimeter_hessian(h, coef, t, L):
-    """h += coef · ∂²P; ``t`` (n, k, 2) unit tangents, ``L`` (n, k) lengths, ``coef`` (n,)."""
+    """h += coef · ∂²P; ``t`` (n, k, 2) unit tangents, ``L`` (n, k) lengths, ``coef`` (n,);
+    ``h`` (n, k, 2, k, 2)."""
     k = h.shape[1]
     i = np.arange(k)
     j = (i + 1) % k
     M = (np.eye(2) - t[..., :, None] * t[..., None, :]) / L[..., None, None]
     M *= coef[:, None, None, None]
-    h[:, i, i] += M
-    h[:, j, j] += M
-    h[:, i, j] -= M
-    h[:, j, i] -= M
+    M = np.moveaxis(M, 1, 0)  # (k, n, 2, 2): the layout of h[:, i, :, j, :]
+    h[:, i, :, i, :] += M
+    h[:, j, :, j, :] += M
+    h[:, i, :, j, :] -= M
+    h[:, j, :, i, :] -= M
 
 
 def area_change(Y, dY):

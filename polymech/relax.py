@@ -176,7 +176,9 @@ class _State:
             return g, H
         g = np.concatenate([g, ev.dE_de])
         nu = H.shape[0]
-        if getattr(self, "_aug", None) is None or self._aug[0] is not H.indices:
+        aug = getattr(self, "_aug", None)
+        if aug is None or aug[0].shape != H.indices.shape or not np.array_equal(aug[0],
+                                                                                H.indices):
             rows = np.repeat(np.arange(nu), np.diff(H.indptr))
             r_xi = np.repeat(np.arange(nu), 3)
             c_xi = np.tile(np.arange(nu, nu + 3), nu)

@@ -48,7 +48,7 @@ class AreaElasticity(EnergyTerm):
             out.gradient = (K * dA)[:, None, None] * gA
             if order >= 2:
                 h = K[:, None, None, None, None] * (
-                    gA[:, :, None, :, None] * gA[:, None, :, None, :])
+                    gA[:, :, :, None, None] * gA[:, None, None, :, :])
                 geo.add_area_hessian(h, K * dA)
                 out.hessian = h
         return out

@@ -2,7 +2,7 @@
 
 A term acts on one *support*: ``"cells"`` (polygons, evaluated per side-count bucket on dense
 blocks ``Y`` (n, k, 2)) or ``"edges"`` (unique edges, blocks (n, 2, 2)). For a block it returns
-the per-element energy, gradient (n, m, 2) and Hessian (n, m, m, 2, 2) with respect to the m
+the per-element energy, gradient (n, m, 2) and Hessian (n, m, 2, m, 2) with respect to the m
 corner positions. Everything global — vertex gradient, sparse Hessian, the mixed derivative
 Ξ = ∂²E/∂u∂e, the affine stiffness and the stress — is assembled from these local blocks by
 :mod:`polymech.assembly`, so a term is a pure per-element kernel and nothing else.
@@ -25,7 +25,7 @@ class Local:
     ----------
     energy : ndarray (n,)
     gradient : ndarray (n, m, 2) or None
-    hessian : ndarray (n, m, m, 2, 2) or None
+    hessian : ndarray (n, m, 2, m, 2) or None
     """
 
     energy: np.ndarray

@@ -52,7 +52,7 @@ class PerimeterElasticity(EnergyTerm):
             out.gradient = (G * dP)[:, None, None] * gP
             if order >= 2:
                 h = G[:, None, None, None, None] * (
-                    gP[:, :, None, :, None] * gP[:, None, :, None, :])
+                    gP[:, :, :, None, None] * gP[:, None, None, :, :])
                 geo.add_perimeter_hessian(h, G * dP, t, L)
                 out.hessian = h
         return out

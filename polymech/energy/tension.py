@@ -46,11 +46,11 @@ class LineTension(EnergyTerm):
             out.gradient = g
             if order >= 2:
                 M = lam[:, None, None] * (np.eye(2) - t[:, :, None] * t[:, None, :]) / L[:, None, None]
-                h = np.empty((len(Y), 2, 2, 2, 2))
-                h[:, 0, 0] = M
-                h[:, 1, 1] = M
-                h[:, 0, 1] = -M
-                h[:, 1, 0] = -M
+                h = np.empty((len(Y), 2, 2, 2, 2))  # (n, i, a, j, b)
+                h[:, 0, :, 0, :] = M
+                h[:, 1, :, 1, :] = M
+                h[:, 0, :, 1, :] = -M
+                h[:, 1, :, 0, :] = -M
                 out.hessian = h
         return out
 

@@ -1,0 +1,38 @@
+"""The examples run (the README's main job included) and the shipped meshes are what they say."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import polymech as pm
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_main_example_matches_mean_field(tmp_path, capsys):
+    mod = _load("hexagonal_moduli")
+    assert mod.main(["--out", str(tmp_path), "--p0", "3.0", "3.9"]) == 0
+    out = capsys.readouterr().out
+    assert "largest relative deviation" in out
+    assert (tmp_path / "p0_3.h5").exists()
+
+
+def test_shipped_meshes_are_valid_and_match_their_generators():
+    spec = importlib.util.spec_from_file_location("mk", ROOT / "meshes" / "make_meshes.py")
+    mk = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mk)
+    for name, make in mk.MESHES.items():
+        m = pm.read_mesh(ROOT / "meshes" / name)
+        ref = make()
+        np.testing.assert_allclose(m.vertices, ref.vertices, atol=1e-12)
+        np.testing.assert_array_equal(m.indices, ref.indices)
+        np.testing.assert_allclose(m.box, ref.box)
