@@ -47,8 +47,10 @@ class RelaxOptions:
 
     Attributes
     ----------
-    box : bool
-        Relax the box shape (3 strain DOFs, no rotation) as well as the vertices.
+    box : bool or (bool, bool, bool)
+        Relax the box shape (strain DOFs, no rotation) as well as the vertices; three flags
+        relax only some Voigt modes (e.g. ``(False, True, False)``: the box height alone, the
+        seed's uniaxial protocol).
     force_tol, stress_tol : float
         Convergence: max vertex force |∂E/∂x_v| and max |σ| component (model units).
     max_iter : int
@@ -134,31 +136,36 @@ class RelaxResult:
 
 
 class _State:
-    """Vertices and box, with the map from a step (du, de) to corner displacements."""
+    """Vertices and box, with the map from a step z = (du, de) to corner displacements.
+
+    No DOF is pinned: the damping μ > 0 keeps the translation modes regular and the gradient
+    (zero net force) gives a step no translation component.
+    """
 
     def __init__(self, model, mesh, box):
         self.model = model
         self.mesh = mesh
-        self.relax_box = bool(box and mesh.periodic)
+        flags = (box,) * 3 if isinstance(box, (bool, np.bool_)) else tuple(bool(b) for b in box)
+        if len(flags) != 3:
+            raise ValueError("box must be a bool or three flags (relax e_xx, e_yy, gamma_xy)")
+        self.modes = np.flatnonzero(flags) if mesh.periodic else np.zeros(0, dtype=int)
+        self.relax_box = len(self.modes) > 0
         self.nv = mesh.n_vertices
-        self.n = 2 * self.nv + (3 if self.relax_box else 0)
-        # no DOF is pinned: the damping μ > 0 keeps the translation modes regular and the
-        # gradient (zero net force) gives the step no translation component
-        self.free = np.arange(self.n)
+        self.n = 2 * self.nv + len(self.modes)
 
     def corners(self):
         return self.mesh.corner_positions()
 
     def split(self, z):
         du = z[: 2 * self.nv].reshape(-1, 2)
-        de = z[2 * self.nv:] if self.relax_box else np.zeros(3)
+        de = np.zeros(3)
+        de[self.modes] = z[2 * self.nv:]
         return du, de
 
     def dcorners(self, z):
         du, de = self.split(z)
-        Y = self.corners()
         Fm = deformation_gradient(de) - np.eye(2)
-        return Y @ Fm.T + du[self.mesh.indices]
+        return self.corners() @ Fm.T + du[self.mesh.indices]
 
     def apply(self, z):
         du, de = self.split(z)
@@ -168,32 +175,35 @@ class _State:
         return m.with_geometry(m.vertices @ F.T + du, box)
 
     def system(self, ev):
-        """Full gradient (n,) and Hessian (n, n) incl. box DOFs, with a pattern that is the
-        same at every call (so the factorization's symbolic analysis is reused)."""
+        """Full gradient (n,) and Hessian (n, n) incl. the relaxed box modes, with a pattern
+        that is the same at every call (so the factorization's analysis is reused)."""
         g = ev.gradient.ravel()
         H = ev.hessian
         if not self.relax_box:
             return g, H
-        g = np.concatenate([g, ev.dE_de])
+        md = self.modes
+        nb = len(md)
+        g = np.concatenate([g, ev.dE_de[md]])
         nu = H.shape[0]
         aug = getattr(self, "_aug", None)
         if aug is None or aug[0].shape != H.indices.shape or not np.array_equal(aug[0],
                                                                                 H.indices):
             rows = np.repeat(np.arange(nu), np.diff(H.indptr))
-            r_xi = np.repeat(np.arange(nu), 3)
-            c_xi = np.tile(np.arange(nu, nu + 3), nu)
-            r_bb = np.repeat(np.arange(nu, nu + 3), 3)
-            c_bb = np.tile(np.arange(nu, nu + 3), 3)
+            r_xi = np.repeat(np.arange(nu), nb)
+            c_xi = np.tile(np.arange(nu, nu + nb), nu)
+            r_bb = np.repeat(np.arange(nu, nu + nb), nb)
+            c_bb = np.tile(np.arange(nu, nu + nb), nb)
             R = np.concatenate([rows, r_xi, c_xi, r_bb])
             Cc = np.concatenate([H.indices, c_xi, r_xi, c_bb])
             order = np.lexsort((Cc, R))
-            n = nu + 3
+            n = nu + nb
             indptr = np.zeros(n + 1, dtype=np.int64)
             np.cumsum(np.bincount(R, minlength=n), out=indptr[1:])
             self._aug = (H.indices, order, indptr, Cc[order])
         _, order, indptr, cols = self._aug
-        data = np.concatenate([H.data, ev.xi.ravel(), ev.xi.ravel(), ev.d2E_de2.ravel()])
-        A = sp.csr_matrix((data[order], cols, indptr), shape=(nu + 3, nu + 3))
+        xi = ev.xi[:, md].ravel()
+        data = np.concatenate([H.data, xi, xi, ev.d2E_de2[np.ix_(md, md)].ravel()])
+        A = sp.csr_matrix((data[order], cols, indptr), shape=(nu + nb, nu + nb))
         A.has_sorted_indices = True
         return g, A
 
@@ -258,7 +268,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         ev = asm.evaluate(st.corners(), order=2, mixed=st.relax_box or mesh.periodic)
         timings["assembly"] += time.perf_counter() - t0
         maxf, stress = _metrics(st, ev)
-        smax = float(np.abs(stress).max()) if (stress is not None and st.relax_box) else 0.0
+        smax = float(np.abs(stress[st.modes]).max()) if st.relax_box else 0.0
         history.append((ev.energy, maxf, smax, mu))
         areas = st.mesh.cell_areas()
         small = np.flatnonzero(areas < opt.collapse_area * a_ref)
@@ -269,19 +279,16 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                        f"{', ...' if len(small) > 10 else ''})")
             break
         g, H = st.system(ev)
-        fr = st.free
-        gr = g[fr]
-        Hr = H
-        # Jacobi scaling per DOF block
-        d = np.abs(Hr.diagonal())
+        # Jacobi scaling per DOF block (vertices; box modes)
+        d = np.abs(H.diagonal())
         nvr = 2 * st.nv
-        s = np.empty(len(fr))
+        s = np.empty(st.n)
         s[:nvr] = 1.0 / np.sqrt(max(d[:nvr].mean(), 1e-300))
         if st.relax_box:
             s[nvr:] = 1.0 / np.sqrt(max(d[nvr:].mean(), 1e-300))
-        Hs = _scaled(Hr, s)
+        Hs = _scaled(H, s)
         dpos = solvers.diagonal_positions(Hs)
-        gs = s * gr
+        gs = s * g
         metric = max(maxf, smax)
         polishing = False
         met = maxf <= opt.force_tol and smax <= opt.stress_tol and last_step <= step_tol
@@ -313,7 +320,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                            "escapes")
                 break
             t0 = time.perf_counter()
-            esc = _escape(st, Hs, s, fr, fz, opt)
+            esc = _escape(st, Hs, s, fz, opt)
             timings["eigen"] += time.perf_counter() - t0
             if esc is None:
                 converged = True
@@ -344,14 +351,11 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             if F is None or (F.inertia is not None and F.inertia[1] > 0):
                 mu *= 4.0
                 continue
-            ds = -F.solve(gs)
-            dr = s * ds
-            pred = -(gr @ dr + 0.5 * dr @ (Hr @ dr))
+            z = -s * F.solve(gs)
+            pred = -(g @ z + 0.5 * z @ (H @ z))
             if not (pred > 0) or not np.isfinite(pred):
                 mu *= 4.0
                 continue
-            z = np.zeros(st.n)
-            z[fr] = dr
             t0 = time.perf_counter()
             dY = st.dcorners(z)
             new_mesh = st.apply(z)
@@ -422,7 +426,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     )
 
 
-def _escape(st, Hs, s, fr, fz, opt):
+def _escape(st, Hs, s, fz, opt):
     """Line search along the lowest eigenvector of the scaled Hessian; None if no descent."""
     shift = max(10 * opt.zero_tol, 1e-8)
     F = None
@@ -441,9 +445,7 @@ def _escape(st, Hs, s, fr, fz, opt):
         lam, v = float(exc.eigenvalues[0]), exc.eigenvectors[:, 0]
     if lam >= 0:
         return None
-    dv = s * v
-    z = np.zeros(st.n)
-    z[fr] = dv
+    z = s * v
     # step scale: 1% of the mean edge length for the largest vertex displacement
     du, _ = st.split(z)
     L = float(np.mean(st.mesh.edge_lengths()))
@@ -477,23 +479,18 @@ def _lbfgs(st, asm, maxiter=2000):
     from scipy.optimize import minimize
 
     Y0 = st.mesh.corner_positions()
-    fr = st.free
 
-    def fun(x):
-        z = np.zeros(st.n)
-        z[fr] = x
+    def fun(z):
         m = st.apply(z)
         if (m.cell_areas() <= 0).any():
             return np.inf, np.zeros_like(x)
         ev = asm.evaluate(m.corner_positions(), order=1, mixed=st.relax_box, reference=Y0)
         g = ev.gradient.ravel()
         if st.relax_box:
-            g = np.concatenate([g, ev.dE_de])
-        return ev.energy - e0, g[fr]
+            g = np.concatenate([g, ev.dE_de[st.modes]])
+        return ev.energy - e0, g
 
     e0 = asm.energy(Y0)
-    res = minimize(fun, np.zeros(len(fr)), jac=True, method="L-BFGS-B",
+    res = minimize(fun, np.zeros(st.n), jac=True, method="L-BFGS-B",
                    options={"maxiter": maxiter, "gtol": 1e-12, "ftol": 1e-16})
-    z = np.zeros(st.n)
-    z[fr] = res.x
-    return st.apply(z)
+    return st.apply(res.x)
