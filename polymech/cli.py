@@ -87,7 +87,13 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--r", type=_finite("--r"))
     m.add_argument("--tension", type=_finite("--tension"), default=0.0,
                    help="uniform line tension Lambda per edge")
-    m.add_argument("--method", choices=("schur",), default="schur")
+    m.add_argument("--method", choices=("schur", "finite-strain"), default="schur")
+    m.add_argument("--strain", type=_finite("--strain"), default=1e-3,
+                   help="finite-strain amplitude epsilon (default 1e-3, the seed's)")
+    m.add_argument("--scheme", choices=("one-sided", "central"), default="one-sided",
+                   help="finite strain: +eps only (the seed's) or +-eps")
+    m.add_argument("--check", action="store_true",
+                   help="recompute by the other method and report the disagreement")
     m.add_argument("--fixed-box", action="store_true", help="keep the box (sigma reported)")
     m.add_argument("--no-relax", action="store_true",
                    help="use the mesh as the reference state as it is")
@@ -179,9 +185,13 @@ def _moduli(args, argv):
     mesh = _read(args)
     model = Model.vertex_model(mesh, args.p0, args.r,
                                tension=args.tension if args.tension else None)
+    if not (0 < abs(args.strain) < 0.5):
+        raise PolymechError(f"--strain must satisfy 0 < |eps| < 0.5 (got {args.strain})")
     res = compute_moduli(model, mesh, relax=not args.no_relax, box=not args.fixed_box,
                          solver=args.solver, zero_tol=args.zero_tol,
-                         relax_options=RelaxOptions(force_tol=args.force_tol))
+                         relax_options=RelaxOptions(force_tol=args.force_tol),
+                         method=args.method, eps=args.strain, scheme=args.scheme,
+                         check=args.check)
     if args.output:
         cmd = "polymech " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                else sys.argv[1:]))
@@ -210,6 +220,9 @@ def _print_moduli(res):
         m = getattr(res, name)
         print(f"{name:10}" + "".join(f"{v:14.8g}" for v in (m.G, m.K, m.Y, m.nu, m.G_xy)),
               file=out)
+    if res.check is not None:
+        print(f"check     {res.check['method']}: largest relative disagreement "
+              f"{res.check['max_rel_diff']:.2e}", file=out)
 
 
 def _meanfield(args, argv):

@@ -130,6 +130,7 @@ class ModuliResult:
     meta: dict = field(default_factory=dict)
     solve_iterations: list = field(default_factory=list)
     tau: float = 0.0
+    check: dict | None = None
 
     @property
     def ok(self) -> bool:
@@ -163,8 +164,20 @@ class ModuliResult:
                 "escapes": len(self.relax.escapes), "used_fallback": self.relax.used_fallback,
                 "message": self.relax.message,
             }
-        out.update({k: v for k, v in self.meta.items() if k in ("p0", "r")})
+        if self.check is not None:
+            out["check"] = self.check
+        out.update({k: v for k, v in self.meta.items() if k in ("p0", "r", "eps")})
         return out
+
+
+def protocol_fields(voigt_fields, C) -> dict:
+    """Non-affine fields per unit ε of the seed's protocols (the finite-strain result's keys)
+    from the Voigt ones: shear e = (½, −½, 0), bulk (½, ½, 0), uniaxial (1, −ν, 0), xy (0, 0, 1).
+    """
+    uxx, uyy, uxy = voigt_fields["xx"], voigt_fields["yy"], voigt_fields["xy"]
+    nu = C[0, 1] / C[1, 1] if C[1, 1] != 0 else 0.0
+    return {"shear": 0.5 * (uxx - uyy), "bulk": 0.5 * (uxx + uyy),
+            "uniaxial": uxx - nu * uyy, "xy": uxy.copy()}
 
 
 def affine_moduli(model, mesh) -> Moduli:
@@ -184,7 +197,8 @@ def free_dofs(mesh) -> np.ndarray:
 
 
 def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6,
-                 force_tol=1e-8, rtol=1e-13, count_zero=True) -> ModuliResult:
+                 force_tol=1e-8, rtol=1e-13, count_zero=True,
+                 iterative_rtol=1e-10) -> ModuliResult:
     """Affine and relaxed moduli at the given state (no relaxation).
 
     Parameters
@@ -193,7 +207,9 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
     mesh : PolygonMesh
         A force-balanced state (else the result is flagged ``not_converged``).
     solver : str
-        Backend (:func:`polymech.solvers.available_backends`).
+        A direct backend (:func:`polymech.solvers.available_backends`; ``auto`` = fastest),
+        or an iterative one, ``minres`` or ``cg`` (AMG-preconditioned; zero modes are then
+        not counted, the solve stops at ``iterative_rtol``).
     zero_tol : float
         Eigenvalues with |λ| ≤ zero_tol × mean|diag H| count as zero modes.
     singular_tol : float
@@ -212,15 +228,25 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
     H = ev.hessian[free][:, free].tocsr()
     Xi = ev.xi[free]
     t1 = time.perf_counter()
-    fz = solvers.Factorizer(backend)
-    mc = solvers.count_modes(H, zero_tol, fz, need_zero=count_zero)
-    timings["factorization"] = time.perf_counter() - t1
-    n_neg, n_zero = mc.n_negative, mc.n_zero
-    singular = (n_zero is None) or (n_zero > 0)
-    t2 = time.perf_counter()
-    X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=singular, rtol=rtol)
-    fz.close()
-    timings["solve"] = time.perf_counter() - t2
+    if backend in solvers.ITERATIVE:
+        X, rep = solvers.iterative_solve(H, Xi, backend, rtol=iterative_rtol,
+                                         zero_tol=zero_tol)
+        timings["preconditioner"] = rep.setup_seconds
+        timings["solve"] = time.perf_counter() - t1 - rep.setup_seconds
+        n_neg = n_zero = None
+        tau = zero_tol * solvers.diag_scale(H)
+    else:
+        fz = solvers.Factorizer(backend)
+        mc = solvers.count_modes(H, zero_tol, fz, need_zero=count_zero)
+        timings["factorization"] = time.perf_counter() - t1
+        n_neg, n_zero = mc.n_negative, mc.n_zero
+        singular = (n_zero is None) or (n_zero > 0)
+        t2 = time.perf_counter()
+        X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=singular,
+                                    rtol=rtol)
+        fz.close()
+        timings["solve"] = time.perf_counter() - t2
+        tau = mc.tau
     C = C_aff - (Xi.T @ X) / A
     U = np.zeros((mesh.n_vertices * 2, 3))
     U[free] = -X
@@ -228,6 +254,7 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
     if mesh.periodic:
         U -= U.mean(axis=0, keepdims=True)
     fields = {name: U[:, :, k].copy() for k, name in enumerate(MODE_NAMES)}
+    fields.update(protocol_fields(fields, C))
     f = np.linalg.norm(ev.gradient, axis=1)
     maxf = float(f.max()) if len(f) else 0.0
     stress = ev.dE_de / A if mesh.periodic else None
@@ -242,14 +269,14 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
         status = "unstable"
         message = (f"H has {n_neg} negative mode(s): the state is a saddle, not a minimum; "
                    "moduli are not elastic constants")
-    elif rep.null_fraction.max() > singular_tol:
-        k = int(np.argmax(rep.null_fraction))
+    elif np.nanmax(np.append(rep.null_fraction, 0.0)) > singular_tol:
+        k = int(np.nanargmax(rep.null_fraction))
         status = "singular"
         message = (f"the strain forcing Xi_{MODE_NAMES[k]} has a component "
                    f"{rep.null_fraction[k]:.3g} (relative) in the null space of H: zero modes "
                    "couple to the strain at first order, so the linear response is not a "
                    "curvature (one-sided or non-analytic)")
-    elif not rep.converged or rep.residual.max() > 1e-6:
+    elif not rep.converged or rep.residual.max() > max(1e-6, 10 * iterative_rtol):
         status = "not_converged"
         message = f"the Schur solve did not converge (relative residual {rep.residual.max():.3g})"
     else:
@@ -258,14 +285,18 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
             status, message = "singular", "the stiffness contains non-finite entries"
         elif k22 == 0:
             status, message = "singular", "C22 = 0: Young's modulus and Poisson ratio undefined"
+    note = getattr(rep, "note", "")
+    if note and status == "ok":
+        message = note
     timings["moduli_total"] = time.perf_counter() - t0
     return ModuliResult(
         affine=Moduli.from_C(C_aff), relaxed=Moduli.from_C(C), fields=fields, mesh=mesh,
         energy=float(ev.energy), area=float(A), max_force=maxf, stress=stress,
         n_zero_modes=n_zero_total, n_negative_modes=n_neg, null_fraction=rep.null_fraction,
         residual=rep.residual, status=status, message=message,
-        solver=f"{backend}/{rep.method}", method="schur", timings=timings, meta=dict(model.meta),
-        solve_iterations=rep.iterations, tau=mc.tau,
+        solver=f"{backend}/{rep.method}" if backend not in solvers.ITERATIVE else rep.backend,
+        method="schur", timings=timings, meta=dict(model.meta),
+        solve_iterations=rep.iterations, tau=tau,
     )
 
 
@@ -285,8 +316,15 @@ def _undefined(model, rres, seconds) -> ModuliResult:
 
 
 def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol=1e-8,
-                   singular_tol=1e-6, relax_options: RelaxOptions | None = None) -> ModuliResult:
-    """Relax ``mesh`` (vertices, and box unless ``box=False``), then the Schur moduli.
+                   singular_tol=1e-6, relax_options: RelaxOptions | None = None,
+                   method="schur", eps=1e-3, scheme="one-sided", check=False) -> ModuliResult:
+    """Relax ``mesh`` (vertices, and box unless ``box=False``), then the moduli.
+
+    ``method="schur"`` (default): the sparse Schur complement (:func:`schur_moduli`).
+    ``method="finite-strain"``: the seed's protocol (:func:`polymech.strain.
+    finite_strain_moduli`) with strain ``eps`` and ``scheme`` ("one-sided" or "central").
+    ``check=True`` recomputes the result by the other route (central finite strain at
+    ε = 1e-4 for a Schur result) and stores the relative disagreement in ``result.check``.
 
     The result's status is the first problem found: a relaxation that collapsed (then the
     moduli are NaN — a collapsed tissue has none), did not converge or stayed on a saddle, else
@@ -302,7 +340,17 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
         state = rres.mesh
         if rres.status == "collapsed":
             return _undefined(model, rres, time.perf_counter() - t0)
-    res = schur_moduli(model, state, solver=solver, zero_tol=zero_tol, singular_tol=singular_tol)
+    if method == "schur":
+        res = schur_moduli(model, state, solver=solver, zero_tol=zero_tol,
+                           singular_tol=singular_tol)
+    elif method == "finite-strain":
+        from .strain import finite_strain_moduli
+
+        res = finite_strain_moduli(model, state, eps=eps, scheme=scheme, solver=solver)
+    else:
+        from .errors import PolymechError
+
+        raise PolymechError(f"unknown method {method!r} (schur or finite-strain)")
     res.relax = rres
     if rres is not None:
         res.timings = {"relax": rres.timings.get("total", 0.0), **res.timings}
@@ -310,5 +358,33 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
             res.status, res.message = rres.status, rres.message
         elif rres.message and res.status == "ok":
             res.message = rres.message
+    if check and res.status in ("ok", "singular"):
+        res.check = cross_check(model, res)
     res.timings["total"] = time.perf_counter() - t0
     return res
+
+
+def cross_check(model, res, eps=1e-4) -> dict:
+    """Recompute ``res`` by the other method and report the relative disagreement per modulus.
+
+    A Schur result is checked against central finite strain at ``eps`` (whose own error is
+    O(ε²) ≈ 1e-8 of the moduli); a finite-strain result against the Schur complement.
+    """
+    from .strain import finite_strain_moduli
+
+    if res.method == "schur":
+        other = finite_strain_moduli(model, res.mesh, eps=eps, scheme="central")
+    else:
+        other = schur_moduli(model, res.mesh)
+    out = {"method": other.method, "status": other.status}
+    for name in ("affine", "relaxed"):
+        a, b = getattr(res, name), getattr(other, name)
+        d = {}
+        for k in ("G", "K", "Y", "nu", "G_xy"):
+            x, y = getattr(a, k), getattr(b, k)
+            scale = max(abs(x), abs(y), 1e-12 * max(abs(a.K), 1.0))
+            d[k] = {"value": _num(y), "rel_diff": _num(abs(x - y) / scale)}
+        out[name] = d
+    out["max_rel_diff"] = max(v["rel_diff"] or 0.0 for n in ("affine", "relaxed")
+                              for v in out[n].values())
+    return out

@@ -37,7 +37,8 @@ from .errors import ParameterError
 
 log = logging.getLogger(__name__)
 
-BACKENDS = ("pardiso", "superlu", "dense")
+BACKENDS = ("pardiso", "superlu", "cholmod", "dense")
+ITERATIVE = ("minres", "cg")
 DENSE_AUTO_LIMIT = 0  # 'auto' never picks dense; tests ask for it explicitly
 
 
@@ -59,20 +60,33 @@ def _have_pardiso() -> bool:
 _PARDISO = None
 
 
+def _have_cholmod() -> bool:
+    try:
+        import sksparse.cholmod  # noqa: F401
+
+        return True
+    except Exception:
+        return False
+
+
 def available_backends() -> tuple[str, ...]:
-    """Backends usable on this machine, fastest first."""
+    """Direct backends usable on this machine, fastest first."""
     global _PARDISO
     if _PARDISO is None:
         _PARDISO = _have_pardiso()
-    return (("pardiso",) if _PARDISO else ()) + ("superlu", "dense")
+    return ((("pardiso",) if _PARDISO else ()) + ("superlu",)
+            + (("cholmod",) if _have_cholmod() else ()) + ("dense",))
 
 
 def resolve_backend(name: str) -> str:
-    """Map ``'auto'`` to the fastest available backend; check explicit names."""
+    """Map ``'auto'`` to the fastest available direct backend; check explicit names."""
     if name in (None, "auto", "direct"):
         return available_backends()[0]
+    if name in ITERATIVE:
+        return name
     if name not in BACKENDS:
-        raise ParameterError(f"unknown solver '{name}' (choose from auto, {', '.join(BACKENDS)})")
+        raise ParameterError(f"unknown solver '{name}' (choose from auto, "
+                             f"{', '.join(BACKENDS + ITERATIVE)})")
     if name not in available_backends():
         raise ParameterError(f"solver '{name}' is not available on this machine "
                              f"(available: {', '.join(available_backends())})")
@@ -240,6 +254,25 @@ class _SuperLU(Factorization):
         return self._lu.solve(b)
 
 
+class _Cholmod(Factorization):
+    """CHOLMOD (scikit-sparse) LDLᵀ; inertia from the signs of D (simplicial LDLᵀ)."""
+
+    backend = "cholmod"
+
+    def __init__(self, A):
+        from sksparse.cholmod import cholesky
+
+        t0 = time.perf_counter()
+        self.n = A.shape[0]
+        self._f = cholesky(sp.csc_matrix(A), mode="simplicial")
+        d = self._f.D()
+        self.inertia = (int((d > 0).sum()), int((d < 0).sum()))
+        self.seconds = time.perf_counter() - t0
+
+    def solve(self, b):
+        return self._f(np.asarray(b, dtype=float))
+
+
 class _Dense(Factorization):
     backend = "dense"
 
@@ -286,7 +319,10 @@ class Factorizer:
                 if self._handle is None:
                     self._handle = _PardisoHandle()
                 return _Pardiso(A, self._handle)
-            return {"superlu": _SuperLU, "dense": _Dense}[self.backend](A)
+            if self.backend in ITERATIVE:
+                raise ParameterError(f"'{self.backend}' is an iterative solver, not a "
+                                     "factorization")
+            return {"superlu": _SuperLU, "cholmod": _Cholmod, "dense": _Dense}[self.backend](A)
         except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
             raise np.linalg.LinAlgError(f"{self.backend} factorization failed: {exc}") from exc
 
@@ -468,3 +504,84 @@ def _refine(H, b, F, rtol, maxiter, stall=0.999):
         x, r, prev = x_new, r_new, nr
         it += 1
     return x, it
+
+
+# ---------------------------------------------------------------------- iterative path
+def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e-8):
+    """Preconditioned Krylov solves of H x = b (columns of ``B``) without a factorization.
+
+    The preconditioner is smoothed-aggregation AMG (pyamg) of H + τI (τ = zero_tol × mean
+    |diag|), which is symmetric positive definite, so MINRES (or CG) applies to the singular
+    H as well. ``method="minres"`` converges to the least-squares solution of a singular,
+    slightly inconsistent system; its residual is Π_null b. ``method="cg"`` is used only when
+    H is non-singular (smallest eigenvalue above τ, estimated by LOBPCG with the same
+    preconditioner); otherwise MINRES is run instead and the report says so — CG never runs on
+    an inconsistent singular system.
+    """
+    import pyamg
+
+    B = np.asarray(B, dtype=float)
+    H = sp.csr_matrix(H)
+    n, k = B.shape
+    tau = zero_tol * diag_scale(H)
+    t0 = time.perf_counter()
+    ml = pyamg.smoothed_aggregation_solver(add_diagonal(H, tau), symmetry="symmetric",
+                                           max_coarse=500)
+    M = ml.aspreconditioner(cycle="V")
+    setup = time.perf_counter() - t0
+    used = method
+    note = ""
+    lam_min = None
+    if method == "cg":
+        rng = np.random.default_rng(0)
+        X0 = rng.standard_normal((n, 1))
+        scale = diag_scale(H)
+        try:
+            w, _ = spla.lobpcg(H, X0, M=M, largest=False, tol=1e-6 * np.sqrt(scale),
+                               maxiter=300)
+            lam_min = float(w[0])
+        except Exception:  # pragma: no cover - LOBPCG failure: be safe
+            lam_min = 0.0
+        # the estimate is good to ~1e-10 of the scale; anything below 1e-4 of it is treated as
+        # (possibly) singular: CG is not risked there
+        if lam_min <= 1e-4 * scale:
+            used = "minres"
+            note = (f"cg refused: H is singular or nearly so (lowest eigenvalue ~{lam_min:.2g}"
+                    f", scale {scale:.2g}); minres used")
+    X = np.zeros((n, k))
+    its, res, nullf = [], np.zeros(k), np.zeros(k)
+    nb = float(np.linalg.norm(B))
+    ok = True
+    for j in range(k):
+        b = B[:, j]
+        if nb == 0 or not b.any():
+            its.append(0)
+            continue
+        count = [0]
+
+        def cb(_):
+            count[0] += 1
+
+        if used == "cg":
+            x, info = spla.cg(H, b, rtol=rtol, maxiter=maxiter, M=M, callback=cb)
+        else:
+            x, info = spla.minres(H, b, rtol=rtol, maxiter=maxiter, M=M, callback=cb)
+        r = b - H @ x
+        X[:, j] = x
+        its.append(count[0])
+        nr = np.linalg.norm(r)
+        hr = np.linalg.norm(H @ r)
+        if used == "minres" and nr > 0 and hr <= 1e-6 * diag_scale(H) * nr:
+            # a converged least-squares residual is a null vector: Π_null b
+            nullf[j] = nr / nb
+            res[j] = hr / (nb * diag_scale(H))
+        else:
+            # not (yet) a null vector: the null part is unknown, the residual is a residual
+            nullf[j] = np.nan if used == "minres" else 0.0
+            res[j] = nr / nb
+        ok &= info == 0
+    rep = SolveReport(f"iterative/{used}+amg", nullf, res, its, used, bool(ok))
+    rep.setup_seconds = setup
+    rep.note = note
+    rep.lowest_eigenvalue = lam_min
+    return X, rep
