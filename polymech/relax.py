@@ -68,6 +68,9 @@ class RelaxOptions:
         First-order method for far starts when Newton stalls.
     polish_steps : int
         Extra Newton steps once the tolerances are met, while each gains a factor 10.
+    max_curvature_steps : int
+        Negative-curvature line searches taken when an indefinite Hessian keeps forcing the
+        damping up (Newton then creeps); they do not count as saddle escapes.
     step_tol : float
         Convergence also needs the last Newton step below this × mean edge length: near a
         singular point of the ground-state manifold the force is small long before the
@@ -86,6 +89,7 @@ class RelaxOptions:
     fallback: str = "lbfgs"
     polish_steps: int = 3
     step_tol: float = 1e-9
+    max_curvature_steps: int = 100
 
 
 @dataclass
@@ -261,6 +265,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     n_neg_start = None
     converged = False
     polish_left, last_metric = opt.polish_steps, None
+    indefinite_streak = 0
+    n_curvature_steps = 0
     it = 0
     ev = None
     while it < opt.max_iter:
@@ -336,8 +342,23 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             polish_left, last_metric, last_step = opt.polish_steps, None, np.inf
             it += 1
             continue
+        # ------------------------------------------------- negative-curvature step (stalls)
+        if (opt.escape_saddles and indefinite_streak >= 4
+                and n_curvature_steps < opt.max_curvature_steps):
+            t0 = time.perf_counter()
+            esc = _escape(st, Hs, s, fz, opt)
+            timings["eigen"] += time.perf_counter() - t0
+            indefinite_streak = 0
+            if esc is not None:
+                n_curvature_steps += 1
+                st.mesh = st.apply(esc["z"])
+                mu, nu = 1e-3, 2.0
+                last_step = np.inf
+                it += 1
+                continue
         # ---------------------------------------------------------------- damped Newton step
         accepted = False
+        raised = False
         for attempt in range(60):
             t0 = time.perf_counter()
             try:
@@ -350,6 +371,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                 n_neg_start = F.inertia[1]
             if F is None or (F.inertia is not None and F.inertia[1] > 0):
                 mu *= 4.0
+                raised = True
                 continue
             z = -s * F.solve(gs)
             pred = -(g @ z + 0.5 * z @ (H @ z))
@@ -378,6 +400,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             mu *= nu
             nu *= 2.0
         it += 1
+        # an indefinite Hessian forced the damping up: Newton is creeping like gradient descent
+        indefinite_streak = indefinite_streak + 1 if raised else 0
         if not accepted and polishing:
             polish_left = 0  # rounding level reached; go on to the stability check
             continue
