@@ -92,6 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="finite-strain amplitude epsilon (default 1e-3, the seed's)")
     m.add_argument("--scheme", choices=("one-sided", "central"), default="one-sided",
                    help="finite strain: +eps only (the seed's) or +-eps")
+    m.add_argument("--spectrum", action="store_true",
+                   help="also report the lowest eigenvalues of H (shift-invert Lanczos)")
+    m.add_argument("--no-t1", action="store_true",
+                   help="freeze the topology during relaxation (no T1 transitions)")
+    m.add_argument("--t1-threshold", type=_finite("--t1-threshold"), default=0.02,
+                   help="swap edges shorter than this x the mean edge length (default 0.02)")
     m.add_argument("--check", action="store_true",
                    help="recompute by the other method and report the disagreement")
     m.add_argument("--fixed-box", action="store_true", help="keep the box (sigma reported)")
@@ -189,13 +195,15 @@ def _moduli(args, argv):
         raise PolymechError(f"--strain must satisfy 0 < |eps| < 0.5 (got {args.strain})")
     res = compute_moduli(model, mesh, relax=not args.no_relax, box=not args.fixed_box,
                          solver=args.solver, zero_tol=args.zero_tol,
-                         relax_options=RelaxOptions(force_tol=args.force_tol),
+                         relax_options=RelaxOptions(force_tol=args.force_tol,
+                                                    t1=not args.no_t1,
+                                                    t1_threshold=args.t1_threshold),
                          method=args.method, eps=args.strain, scheme=args.scheme,
-                         check=args.check)
+                         check=args.check, spectrum=args.spectrum)
     if args.output:
         cmd = "polymech " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                else sys.argv[1:]))
-        write_results(args.output, res, model, command=cmd)
+        write_results(args.output, res, res.model or model, command=cmd)
     if args.json:
         print(json.dumps(res.to_dict(), allow_nan=False))
     else:
@@ -213,8 +221,10 @@ def _print_moduli(res):
           f"area {res.area:.6g}", file=out)
     st = "n/a" if res.stress is None else " ".join(f"{x:.2e}" for x in res.stress)
     print(f"energy    {res.energy:.12g}   max force {res.max_force:.2e}   stress {st}", file=out)
+    lam = res.smallest_nonzero_eigenvalue
     print(f"modes     zero {res.n_zero_modes}   negative {res.n_negative_modes}   "
-          f"solver {res.solver}", file=out)
+          f"T1 {res.n_t1}   solver {res.solver}"
+          + (f"   smallest non-zero eigenvalue {lam:.3g}" if np.isfinite(lam) else ""), file=out)
     print(f"{'':10}{'G':>14}{'K':>14}{'Y':>14}{'nu':>14}{'G_xy':>14}", file=out)
     for name in ("affine", "relaxed"):
         m = getattr(res, name)

@@ -98,6 +98,14 @@ class Model:
         ):
             raise ParameterError("mesh topology differs from the model's")
 
+    def rebind(self, mesh) -> "Model":
+        """The same terms on a mesh whose topology changed (after T1 swaps): per-cell
+        parameters carry over (cells keep their ids), per-edge ones are remapped by the pair
+        of cells an edge separates."""
+        terms = [t.remap(self.topology, mesh.topology) if t.support == "edges" else t
+                 for t in self.terms]
+        return Model(mesh, terms, self.meta)
+
     def cell_parameters(self) -> dict:
         """Per-cell parameter arrays (K, A0, Gamma, P0) of the terms present."""
         out = {}

@@ -97,6 +97,10 @@ class ModuliResult:
     n_zero_modes : int or None
         Eigenvalues of H with |λ| ≤ τ, the two pinned translations included.
     n_negative_modes : int or None
+    lowest_eigenvalues : ndarray
+        Lowest eigenvalues of the (pinned) H, when requested (``spectrum=True``).
+    smallest_nonzero_eigenvalue : float
+        Its smallest eigenvalue above τ (nan when not computed).
     null_fraction : ndarray (3,)
         ‖Π_null Ξ_k‖ / ‖Ξ‖ (Frobenius norm of all three columns).
     residual : ndarray (3,)
@@ -131,6 +135,9 @@ class ModuliResult:
     solve_iterations: list = field(default_factory=list)
     tau: float = 0.0
     check: dict | None = None
+    model: object = None
+    lowest_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    smallest_nonzero_eigenvalue: float = float("nan")
 
     @property
     def ok(self) -> bool:
@@ -150,6 +157,8 @@ class ModuliResult:
             "n_zero_modes": self.n_zero_modes,
             "n_negative_modes": self.n_negative_modes,
             "n_t1": int(self.n_t1),
+            "smallest_nonzero_eigenvalue": _num(self.smallest_nonzero_eigenvalue),
+            "lowest_eigenvalues": [float(x) for x in self.lowest_eigenvalues],
             "null_fraction": [_num(x) for x in self.null_fraction],
             "residual": [_num(x) for x in self.residual],
             "solver": self.solver,
@@ -162,6 +171,7 @@ class ModuliResult:
             out["relax"] = {
                 "status": self.relax.status, "n_iter": self.relax.n_iter,
                 "escapes": len(self.relax.escapes), "used_fallback": self.relax.used_fallback,
+                "n_t1": self.relax.n_t1, "min_edge": _num(self.relax.min_edge),
                 "message": self.relax.message,
             }
         if self.check is not None:
@@ -198,7 +208,7 @@ def free_dofs(mesh) -> np.ndarray:
 
 def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6,
                  force_tol=1e-8, rtol=1e-13, count_zero=True,
-                 iterative_rtol=1e-10) -> ModuliResult:
+                 iterative_rtol=1e-10, spectrum=False) -> ModuliResult:
     """Affine and relaxed moduli at the given state (no relaxation).
 
     Parameters
@@ -216,6 +226,9 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
         Flag ``singular`` when ‖Π_null Ξ‖/‖Ξ‖ exceeds this.
     force_tol : float
         Largest vertex force accepted as force balance.
+    spectrum : bool
+        Also compute the lowest eigenvalues of H and its smallest non-zero one
+        (:func:`polymech.solvers.lowest_eigenvalues`; direct solvers only).
     """
     t0 = time.perf_counter()
     timings = {}
@@ -228,6 +241,7 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
     H = ev.hessian[free][:, free].tocsr()
     Xi = ev.xi[free]
     t1 = time.perf_counter()
+    lowest, lam_nz = np.zeros(0), float("nan")
     if backend in solvers.ITERATIVE:
         X, rep = solvers.iterative_solve(H, Xi, backend, rtol=iterative_rtol,
                                          zero_tol=zero_tol)
@@ -244,8 +258,12 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
         t2 = time.perf_counter()
         X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=singular,
                                     rtol=rtol)
-        fz.close()
         timings["solve"] = time.perf_counter() - t2
+        if spectrum:
+            t3 = time.perf_counter()
+            lowest, lam_nz = solvers.lowest_eigenvalues(H, mc.factor_plus, mc.tau, n_zero)
+            timings["spectrum"] = time.perf_counter() - t3
+        fz.close()
         tau = mc.tau
     C = C_aff - (Xi.T @ X) / A
     U = np.zeros((mesh.n_vertices * 2, 3))
@@ -296,7 +314,8 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
         residual=rep.residual, status=status, message=message,
         solver=f"{backend}/{rep.method}" if backend not in solvers.ITERATIVE else rep.backend,
         method="schur", timings=timings, meta=dict(model.meta),
-        solve_iterations=rep.iterations, tau=tau,
+        solve_iterations=rep.iterations, tau=tau, lowest_eigenvalues=lowest,
+        smallest_nonzero_eigenvalue=lam_nz,
     )
 
 
@@ -317,7 +336,8 @@ def _undefined(model, rres, seconds) -> ModuliResult:
 
 def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol=1e-8,
                    singular_tol=1e-6, relax_options: RelaxOptions | None = None,
-                   method="schur", eps=1e-3, scheme="one-sided", check=False) -> ModuliResult:
+                   method="schur", eps=1e-3, scheme="one-sided", check=False,
+                   spectrum=False) -> ModuliResult:
     """Relax ``mesh`` (vertices, and box unless ``box=False``), then the moduli.
 
     ``method="schur"`` (default): the sparse Schur complement (:func:`schur_moduli`).
@@ -338,11 +358,12 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
         opts = RelaxOptions(**{**opts.__dict__, "box": box, "solver": solver})
         rres = _relax(model, mesh, opts)
         state = rres.mesh
+        model = rres.model  # the final topology's (T1 swaps renumber edges)
         if rres.status == "collapsed":
             return _undefined(model, rres, time.perf_counter() - t0)
     if method == "schur":
         res = schur_moduli(model, state, solver=solver, zero_tol=zero_tol,
-                           singular_tol=singular_tol)
+                           singular_tol=singular_tol, spectrum=spectrum)
     elif method == "finite-strain":
         from .strain import finite_strain_moduli
 
@@ -352,7 +373,9 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
 
         raise PolymechError(f"unknown method {method!r} (schur or finite-strain)")
     res.relax = rres
+    res.model = model
     if rres is not None:
+        res.n_t1 = rres.n_t1
         res.timings = {"relax": rres.timings.get("total", 0.0), **res.timings}
         if rres.status != "ok":
             res.status, res.message = rres.status, rres.message

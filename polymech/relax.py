@@ -35,7 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import solvers
+from . import solvers, topology
 from .box import deformation_gradient
 
 log = logging.getLogger(__name__)
@@ -68,6 +68,14 @@ class RelaxOptions:
         First-order method for far starts when Newton stalls.
     polish_steps : int
         Extra Newton steps once the tolerances are met, while each gains a factor 10.
+    t1 : bool
+        Swap edges shorter than ``t1_threshold`` × the current mean edge length (T1
+        transitions, :mod:`polymech.topology`) and keep relaxing; ``False`` freezes the
+        topology (a vanishing edge is then reported, status ``singular``).
+    t1_threshold, t1_new_length : float
+        The swap threshold, and the new edge's length in units of the threshold.
+    max_t1 : int, optional
+        Stop (``not_converged``) after this many swaps (default 10 per cell).
     max_curvature_steps : int
         Negative-curvature line searches taken when an indefinite Hessian keeps forcing the
         damping up (Newton then creeps); they do not count as saddle escapes.
@@ -90,6 +98,10 @@ class RelaxOptions:
     polish_steps: int = 3
     step_tol: float = 1e-9
     max_curvature_steps: int = 100
+    t1: bool = True
+    t1_threshold: float = 0.02
+    t1_new_length: float = 1.5
+    max_t1: int | None = None
 
 
 @dataclass
@@ -119,6 +131,13 @@ class RelaxResult:
     collapsed_cells : ndarray
     history : list of (energy, max_force, max_stress, mu)
     timings : dict
+    model : Model
+        The model of the final topology (a new one after T1 swaps).
+    n_t1 : int
+    t1_events : list of dict
+        Per swap: edge (a, b), cells (P, Q, R, S), old and new length, energy change.
+    min_edge : float
+        Shortest edge of the final state.
     """
 
     mesh: object
@@ -137,6 +156,10 @@ class RelaxResult:
     history: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     solver: str = ""
+    model: object = None
+    n_t1: int = 0
+    t1_events: list = field(default_factory=list)
+    min_edge: float = float("nan")
 
 
 class _State:
@@ -269,7 +292,35 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     n_curvature_steps = 0
     it = 0
     ev = None
+    max_t1 = opt.max_t1 if opt.max_t1 is not None else 10 * mesh.n_cells
+    t1_events = []
     while it < opt.max_iter:
+        if opt.t1:
+            # threshold relative to the current mean edge (a uniformly shrinking or growing
+            # tissue triggers nothing)
+            t1_thr = opt.t1_threshold * float(np.mean(st.mesh.edge_lengths()))
+            cand = topology.t1_candidates(st.mesh, t1_thr)
+            if len(cand):
+                if len(t1_events) + len(cand) > max_t1:
+                    status = "not_converged"
+                    message = f"more than {max_t1} T1 transitions; stopped"
+                    break
+                t0 = time.perf_counter()
+                Y_old = st.corners()
+                e_old = asm.element_energies(Y_old)
+                new_mesh, recs = topology.t1(st.mesh, cand, opt.t1_new_length * t1_thr)
+                if recs:
+                    model = model.rebind(new_mesh)
+                    asm = model.assembler
+                    st = _State(model, new_mesh, opt.box)
+                    dE = asm.energy(st.corners()) - sum(float(v.sum()) for v in e_old.values())
+                    for rec in recs:
+                        rec["energy_change"] = dE / len(recs)
+                    t1_events.extend(recs)
+                    log.info("%d T1 transition(s) (total %d)", len(recs), len(t1_events))
+                    mu, nu = 1e-3, 2.0
+                    polish_left, last_metric, last_step = opt.polish_steps, None, np.inf
+                    timings["t1"] = timings.get("t1", 0.0) + time.perf_counter() - t0
         t0 = time.perf_counter()
         ev = asm.evaluate(st.corners(), order=2, mixed=st.relax_box or mesh.periodic)
         timings["assembly"] += time.perf_counter() - t0
@@ -425,14 +476,26 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     maxf, stress = _metrics(st, ev)
     if status == "not_converged" and not message:
         message = f"max force {maxf:.3g} > {opt.force_tol:g}"
+    lengths = st.mesh.edge_lengths()
+    min_edge = float(lengths.min()) if len(lengths) else float("nan")
+    if status in ("not_converged", "ok") and min_edge < 1e-4 * L_ref:
+        k = int(np.argmin(lengths))
+        a, b = (int(x) for x in st.mesh.topology.edges.verts[k])
+        hint = ("; T1 transitions are off (t1=False)" if not opt.t1 else
+                "; no T1 is possible there (not two trivalent vertices between four cells)")
+        status = "singular"
+        converged = False
+        message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
+                   f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
+                   f"there and H grows like 1/length{hint}")
     if status == "ok" and escapes:
         message = (f"left {len(escapes)} saddle(s) along negative modes (lowest eigenvalue "
                    f"{min(e['eigenvalue'] for e in escapes):.3g}, energy "
                    f"{escapes[0]['energy_before']:.6g} -> {ev.energy:.6g})")
     elif status == "ok" and n_neg_start:
-        message = (f"left an unstable start ({n_neg_start} negative mode(s), a saddle region) "
-                   f"along its negative modes; energy {history[0][0]:.6g} -> {ev.energy:.6g}, "
-                   "final state stable")
+        message = (f"left an unstable start (its Hessian had {n_neg_start} negative mode(s): "
+                   f"a saddle region) along its negative modes; energy {history[0][0]:.6g} -> "
+                   f"{ev.energy:.6g}, final state stable")
     fz.close()
     timings["total"] = time.perf_counter() - t_start
     coll = np.zeros(0, dtype=int)
@@ -446,7 +509,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         escapes=escapes, n_negative_modes=n_neg if n_neg is not None else None,
         n_negative_start=n_neg_start,
         used_fallback=used_fallback, collapsed_cells=coll, history=history, timings=timings,
-        solver=backend,
+        solver=backend, model=model, n_t1=len(t1_events), t1_events=t1_events,
+        min_edge=min_edge,
     )
 
 

@@ -427,6 +427,45 @@ def null_filter(v, F, tau, k=4):
     return v
 
 
+def lowest_eigenvalues(H, F: Factorization, tau, n_zero, k=3, k_filter=4, maxiter=300):
+    """The lowest eigenvalues of symmetric H and its smallest non-zero one.
+
+    Shift-invert Lanczos (ARPACK) with the factorization F of H + τI — no dense solve. With few
+    zero modes the n_zero + k eigenvalues nearest −τ are computed directly; with many (the
+    compatible regime) the largest eigenvalue θ of the null-filtered inverse
+    (I − Π) F⁻¹ (I − Π) gives the smallest non-zero one, λ = 1/θ − τ.
+
+    Returns
+    -------
+    lowest : ndarray
+        Eigenvalues found, ascending (the zero cluster included when computed directly).
+    smallest_nonzero : float or nan
+    """
+    n = H.shape[0]
+    nz = int(n_zero or 0)
+    try:
+        if nz + k <= 60 and nz + k < n - 1:
+            w = spla.eigsh(H, k=nz + k, sigma=-tau, which="LM", OPinv=F.operator(),
+                           return_eigenvectors=False, tol=1e-10, maxiter=maxiter)
+            w = np.sort(w)
+            nonzero = w[np.abs(w) > tau]
+            return w, float(nonzero.min()) if len(nonzero) else float("nan")
+
+        def op(x):
+            x = x - null_filter(x, F, tau, k_filter)
+            y = F.solve(x)
+            return y - null_filter(y, F, tau, k_filter)
+
+        T = spla.LinearOperator((n, n), matvec=op, dtype=float)
+        theta = spla.eigsh(T, k=1, which="LA", return_eigenvectors=False, tol=1e-6,
+                           maxiter=maxiter)
+        lam = 1.0 / float(theta[0]) - tau
+        return np.array([lam]), lam
+    except (spla.ArpackNoConvergence, spla.ArpackError, ValueError) as exc:
+        log.warning("lowest eigenvalues not converged: %s", exc)
+        return np.zeros(0), float("nan")
+
+
 def pinv_solve(H, B, F: Factorization, tau, singular=True, rtol=1e-13, maxiter=30, k_filter=4):
     """x = H⁺ b for each column of ``B`` (n, k), with eigenvalues |λ| ≲ τ treated as zero.
 

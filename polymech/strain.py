@@ -106,7 +106,8 @@ def finite_strain_moduli(model, mesh, *, eps=1e-3, scheme="one-sided", relax_tol
             start = _deform(mesh, protocol_F(name, e))
             dE_a.append(asm.energy_change(Y0, _deform(mesh, Fa).corner_positions() - Y0))
             opts = RelaxOptions(box=box_modes, force_tol=relax_tol, stress_tol=relax_tol,
-                                solver=solver, escape_saddles=False, max_iter=max_iter)
+                                solver=solver, escape_saddles=False, max_iter=max_iter,
+                                t1=False)  # topology is frozen in linear response
             rr = relax(model, start, opts)
             n_iter += rr.n_iter
             statuses.append((name, sgn, rr.status, rr.message))

@@ -55,6 +55,10 @@ class EnergyTerm:
         """Per-element parameter arrays, by name."""
         return {}
 
+    def remap(self, old_topology, new_topology) -> "EnergyTerm":
+        """The term on a new topology (edge terms: after T1 swaps renumbered the edges)."""
+        return self
+
 
 def per_element(value, n, name, nonnegative=False):
     """Broadcast a scalar or (n,) array parameter and check it; returns (n,) float64."""

@@ -33,6 +33,23 @@ class LineTension(EnergyTerm):
     def parameters(self):
         return {"Lambda": self.Lambda}
 
+    def remap(self, old_topology, new_topology):
+        """Per-edge tensions on a new topology, matched by the (sorted) pair of cells an edge
+        separates; edges that did not exist before (created by T1) get the mean tension of the
+        edges that disappeared (of all edges if none did)."""
+        lam = np.asarray(self.Lambda, dtype=float)
+        if np.all(lam == lam[0]):
+            return LineTension(float(lam[0]))
+        oc = np.sort(old_topology.edges.cells, axis=1)
+        nc = np.sort(new_topology.edges.cells, axis=1)
+        table = {}
+        for k, (c0, c1) in enumerate(map(tuple, oc)):
+            table.setdefault((c0, c1), lam[k])
+        new_keys = set(map(tuple, nc))
+        gone = [lam[k] for k, key in enumerate(map(tuple, oc)) if key not in new_keys]
+        fill = float(np.mean(gone)) if gone else float(lam.mean())
+        return LineTension(np.array([table.get(tuple(key), fill) for key in nc]))
+
     def local(self, Y, ids, order=2):
         lam = self.Lambda[ids]
         e = Y[:, 1] - Y[:, 0]

@@ -1,0 +1,140 @@
+"""Disordered tissue: T1 transitions during relaxation, true local minima, stability diagnostics."""
+
+import numpy as np
+import pytest
+
+import polymech as pm
+from polymech.topology import t1, t1_candidates
+
+
+def _check_tiling(m):
+    m.validate()
+    np.testing.assert_allclose(m.cell_areas().sum(), m.area(), rtol=1e-12)
+    e = m.topology.edges
+    assert (e.count == 2).all() and (e.cells >= 0).all()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_t1_swaps_preserve_the_tiling(seed):
+    m = pm.generate.voronoi(40, seed=seed)
+    rng = np.random.default_rng(seed)
+    sides0 = np.diff(m.offsets).sum()
+    for _ in range(30):
+        # swap short edges (those a relaxation would swap), the new one as short as the old
+        L = m.edge_lengths()
+        cand = t1_candidates(m, 0.5 * L.mean())
+        if len(cand) == 0:
+            break
+        pick = rng.choice(cand[:6], size=min(3, len(cand)), replace=False)
+        m2, recs = t1(m, pick, 0.2 * L.mean())
+        assert recs
+        _check_tiling(m2)
+        # each swap: two cells lose a side, two gain one
+        assert np.diff(m2.offsets).sum() == sides0
+        for rec in recs:
+            P, Q, R, S = rec["cells"]
+            d = np.diff(m2.offsets) - np.diff(m.offsets)
+            assert (d[P], d[Q], d[R], d[S]) == (-1, -1, 1, 1)
+        m = m2
+
+
+def test_t1_new_edge_is_perpendicular_and_short():
+    m = pm.generate.hexagonal(4, 4)
+    e = m.topology.edges
+    i = int(t1_candidates(m, np.inf)[0])
+    a, b = e.verts[i]
+    Y = m.corner_positions()
+    old = Y[e.pos[i, 1]] - Y[e.pos[i, 0]]
+    m2, recs = t1(m, [i], 0.1)
+    # the new edge joins the same two vertex ids; find it
+    e2 = m2.topology.edges
+    j = [k for k in range(e2.n) if set(e2.verts[k]) == {a, b}][0]
+    Y2 = m2.corner_positions()
+    new = Y2[e2.pos[j, 1]] - Y2[e2.pos[j, 0]]
+    np.testing.assert_allclose(np.linalg.norm(new), 0.1, rtol=1e-12)
+    assert abs(new @ old) < 1e-12
+    mid_old = Y[e.pos[i, 0]] + old / 2
+    mid_new = Y2[e2.pos[j, 0]] + new / 2
+    d = np.linalg.solve(m.box.T, mid_new - mid_old)
+    np.testing.assert_allclose(d - np.rint(d), 0, atol=1e-12)  # same midpoint (mod box)
+
+
+def test_energy_jump_at_a_swap_is_bounded_by_the_threshold():
+    """A swap changes the perimeter of the four cells by at most 2(l_old + l_new) each, and no
+    area: |dE| <= sum over them of Gamma |P - P0| * 2(l_old + l_new) + O(l^2)."""
+    m = pm.generate.voronoi(60, seed=5)
+    model = pm.Model.vertex_model(m, 3.5, 0.5)
+    r = pm.relax(model, m)
+    assert r.n_t1 > 0
+    for ev in r.t1_events:
+        bound = 4 * 0.5 * 1.0 * 2 * (ev["old_length"] + ev["new_length"]) * 4
+        assert abs(ev["energy_change"]) <= bound
+
+
+@pytest.mark.parametrize("p0", [3.0, 3.4, 3.7])
+@pytest.mark.parametrize("r", [0.1, 1.0])
+def test_voronoi_100_relaxes_to_a_true_minimum(p0, r):
+    m = pm.generate.voronoi(100, seed=1)
+    res = pm.compute_moduli(pm.Model.vertex_model(m, p0, r), m, spectrum=True)
+    assert res.status == "ok", res.message
+    assert res.max_force <= 1e-10 and np.abs(res.stress).max() <= 1e-10
+    assert res.n_negative_modes == 0
+    assert res.n_t1 > 0
+    assert res.smallest_nonzero_eigenvalue > 0
+    _check_tiling(res.mesh)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("p0", [3.0, 3.4, 3.7])
+@pytest.mark.parametrize("r", [0.1, 1.0])
+def test_voronoi_1000_relaxes_to_a_true_minimum(p0, r):
+    m = pm.generate.voronoi(1000, seed=1)
+    res = pm.compute_moduli(pm.Model.vertex_model(m, p0, r), m)
+    assert res.status == "ok", res.message
+    assert res.max_force <= 1e-10 and np.abs(res.stress).max() <= 1e-10
+    assert res.n_negative_modes == 0
+
+
+@pytest.mark.parametrize("p0, r, seed", [(3.0, 1.0, 1), (3.7, 0.1, 2), (3.9, 1.0, 3)])
+def test_moduli_equal_dense_pseudo_inverse(p0, r, seed):
+    m = pm.generate.voronoi(60, seed=seed)
+    model = pm.Model.vertex_model(m, p0, r)
+    res = pm.compute_moduli(model, m)
+    if res.status != "ok":
+        pytest.fail(res.message)
+    model = res.model
+    ev = model.evaluate(res.mesh)
+    H = ev.hessian.toarray()
+    w, V = np.linalg.eigh(H)
+    keep = np.abs(w) > 1e-8 * np.abs(w).max()
+    Hp = (V[:, keep] / w[keep]) @ V[:, keep].T
+    A = res.mesh.area()
+    C = (ev.d2E_de2 - ev.xi.T @ Hp @ ev.xi) / A
+    np.testing.assert_allclose(res.relaxed.C, C, atol=1e-8 * np.abs(C).max())
+    np.testing.assert_allclose(res.n_zero_modes, (~keep).sum())
+
+
+def test_frozen_topology_flags_the_vanishing_edge():
+    m = pm.generate.voronoi(40, seed=4)
+    r = pm.relax(pm.Model.vertex_model(m, 3.0, 1.0), m, t1=False, max_iter=300)
+    assert r.status in ("singular", "collapsed"), r.message
+    if r.status == "singular":
+        assert "vanishes" in r.message and "T1" in r.message
+
+
+def test_line_tension_is_remapped_through_swaps():
+    m = pm.generate.voronoi(40, seed=2)
+    lam = np.linspace(0.0, 0.2, m.topology.edges.n)
+    model = pm.Model(m, [pm.AreaElasticity(1.0, 1.0), pm.PerimeterElasticity(0.5, 3.3),
+                         pm.LineTension(lam)])
+    cand = t1_candidates(m, np.inf)[:3]
+    m2, recs = t1(m, cand, 0.05)
+    model2 = model.rebind(m2)
+    lt = model2.term("tension").Lambda
+    assert lt.shape == (m2.topology.edges.n,)
+    # an edge that was not swapped keeps its tension
+    old = {tuple(sorted(c)): lam[k] for k, c in enumerate(m.topology.edges.cells)}
+    kept = [k for k, c in enumerate(m2.topology.edges.cells) if tuple(sorted(c)) in old]
+    assert len(kept) >= m2.topology.edges.n - 3
+    for k in kept[:20]:
+        assert lt[k] == old[tuple(sorted(m2.topology.edges.cells[k]))]
