@@ -318,7 +318,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                         rec["energy_change"] = dE / len(recs)
                     t1_events.extend(recs)
                     log.info("%d T1 transition(s) (total %d)", len(recs), len(t1_events))
-                    mu, nu = 1e-3, 2.0
+                    mu, nu = max(mu, 1e-6), 2.0
                     polish_left, last_metric, last_step = opt.polish_steps, None, np.inf
                     timings["t1"] = timings.get("t1", 0.0) + time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -421,7 +421,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                 # eigenvalues below -mu0 of the scaled start Hessian: an unstable start
                 n_neg_start = F.inertia[1]
             if F is None or (F.inertia is not None and F.inertia[1] > 0):
-                mu *= 4.0
+                mu *= 8.0
                 raised = True
                 continue
             z = -s * F.solve(gs)

@@ -60,13 +60,19 @@ def _have_pardiso() -> bool:
 _PARDISO = None
 
 
-def _have_cholmod() -> bool:
-    try:
-        import sksparse.cholmod  # noqa: F401
+_CHOLMOD = None
 
-        return True
-    except Exception:
-        return False
+
+def _have_cholmod() -> bool:
+    global _CHOLMOD
+    if _CHOLMOD is None:  # a failed import scans sys.path: do it once
+        try:
+            import sksparse.cholmod  # noqa: F401
+
+            _CHOLMOD = True
+        except Exception:
+            _CHOLMOD = False
+    return _CHOLMOD
 
 
 def available_backends() -> tuple[str, ...]:

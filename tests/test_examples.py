@@ -36,3 +36,15 @@ def test_shipped_meshes_are_valid_and_match_their_generators():
         np.testing.assert_allclose(m.vertices, ref.vertices, atol=1e-12)
         np.testing.assert_array_equal(m.indices, ref.indices)
         np.testing.assert_allclose(m.box, ref.box)
+
+
+def test_disordered_ensemble_example_runs(tmp_path, capsys):
+    mod = _load("disordered_ensemble")
+    assert mod.main(["--cells", "40", "--seeds", "2", "--p0", "3.2", "4.2", "--workers", "1",
+                     "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "G vanishes" in out
+    import json
+
+    rows = json.loads((tmp_path / "ensemble.json").read_text())
+    assert len(rows) == 4 and all("G" in q for q in rows)
