@@ -251,13 +251,19 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
         tau = zero_tol * solvers.diag_scale(H)
     else:
         fz = solvers.Factorizer(backend)
-        mc = solvers.count_modes(H, zero_tol, fz, need_zero=count_zero)
+        # the eigenvalue scale: H's diagonal, or the affine stiffness per vertex where H
+        # vanishes (a state whose every mode is floppy)
+        h_scale = max(solvers.diag_scale(H) if H.nnz else 0.0,
+                      float(np.abs(ev.d2E_de2).max()) / max(mesh.n_vertices, 1))
+        mc = solvers.count_modes(H, zero_tol, fz, need_zero=count_zero, scale=h_scale)
         timings["factorization"] = time.perf_counter() - t1
         n_neg, n_zero = mc.n_negative, mc.n_zero
         singular = (n_zero is None) or (n_zero > 0)
         t2 = time.perf_counter()
+        # Ξ at rounding level (it vanishes identically, e.g. by symmetry) is no forcing
+        xi_zero = 1e-12 * np.sqrt(h_scale * max(float(np.abs(ev.d2E_de2).max()), 1e-300))
         X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=singular,
-                                    rtol=rtol)
+                                    rtol=rtol, zero_rhs=xi_zero)
         timings["solve"] = time.perf_counter() - t2
         if spectrum:
             t3 = time.perf_counter()
@@ -381,33 +387,60 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
             res.status, res.message = rres.status, rres.message
         elif rres.message and res.status == "ok":
             res.message = rres.message
+    if res.method == "schur" and res.status == "ok" and not check and res.mesh.periodic:
+        # zero modes beyond the translations but no linear relaxation at all: the response may
+        # be one-sided (a kink); test it at finite strain (cheap: such states are small/rare)
+        n0 = res.n_zero_modes or 0
+        if n0 > 2 and np.abs(res.relaxed.C - res.affine.C).max() <= 1e-12 * max(
+                np.abs(res.affine.C).max(), 1e-300):
+            check = True
     if check and res.status in ("ok", "singular"):
-        res.check = cross_check(model, res)
+        _apply_check(res, cross_check(model, res))
     res.timings["total"] = time.perf_counter() - t0
     return res
 
 
-def cross_check(model, res, eps=1e-4) -> dict:
+def cross_check(model, res, eps=1e-4, analytic_tol=1e-2) -> dict:
     """Recompute ``res`` by the other method and report the relative disagreement per modulus.
 
-    A Schur result is checked against central finite strain at ``eps`` (whose own error is
-    O(ε²) ≈ 1e-8 of the moduli); a finite-strain result against the Schur complement.
+    A Schur result is checked against ±ε finite strain (central difference, error O(ε²));
+    a finite-strain result against the Schur complement. The two one-sided values (+ε and −ε)
+    are reported too: where they differ by more than ``analytic_tol`` of the stiffness scale
+    (an analytic response gives O(ε)), the energy has a kink, not a curvature, and
+    ``non_analytic`` lists the moduli concerned.
     """
     from .strain import finite_strain_moduli
 
-    if res.method == "schur":
-        other = finite_strain_moduli(model, res.mesh, eps=eps, scheme="central")
-    else:
-        other = schur_moduli(model, res.mesh)
-    out = {"method": other.method, "status": other.status}
+    fs = finite_strain_moduli(model, res.mesh, eps=eps, scheme="central")
+    other = schur_moduli(model, res.mesh) if res.method != "schur" else fs
+    out = {"method": other.method, "status": other.status, "eps": eps,
+           "one_sided": fs.meta["one_sided"]}
     for name in ("affine", "relaxed"):
         a, b = getattr(res, name), getattr(other, name)
         d = {}
         for k in ("G", "K", "Y", "nu", "G_xy"):
             x, y = getattr(a, k), getattr(b, k)
-            scale = max(abs(x), abs(y), 1e-12 * max(abs(a.K), 1.0))
+            # relative, with a floor of 1e-3 of K for moduli that vanish (G, Y compatible)
+            floor = 1e-3 * max(abs(a.K), abs(b.K)) if k != "nu" else 1e-3
+            scale = max(abs(x), abs(y), floor, 1e-300)
             d[k] = {"value": _num(y), "rel_diff": _num(abs(x - y) / scale)}
         out[name] = d
     out["max_rel_diff"] = max(v["rel_diff"] or 0.0 for n in ("affine", "relaxed")
                               for v in out[n].values())
+    plus, minus = fs.meta["one_sided"]["+"], fs.meta["one_sided"]["-"]
+    scale = max(abs(fs.affine.K), abs(fs.relaxed.K), 1e-300)
+    out["non_analytic"] = [k for k in plus if abs(plus[k] - minus[k]) > analytic_tol * (
+        scale if k != "nu" else 1.0)]
     return out
+
+
+def _apply_check(res, chk):
+    res.check = chk
+    if chk["non_analytic"] and res.status == "ok":
+        p, m = chk["one_sided"]["+"], chk["one_sided"]["-"]
+        vals = ", ".join(f"{k}: {p[k]:.4g} (+eps) vs {m[k]:.4g} (-eps)"
+                         for k in chk["non_analytic"])
+        res.status = "singular"
+        res.message = (f"non-analytic response: the one-sided finite-strain moduli differ ("
+                       f"{vals}; eps = {chk['eps']:g}): zero modes relax the strain for one sign "
+                       "only, the energy has a kink, not a curvature")

@@ -369,15 +369,16 @@ class ModeCount:
     seconds: float = 0.0
 
 
-def count_modes(H, zero_tol=1e-8, backend="auto", need_zero=True) -> ModeCount:
+def count_modes(H, zero_tol=1e-8, backend="auto", need_zero=True, scale=None) -> ModeCount:
     """Count negative and (near-)zero eigenvalues of symmetric ``H`` via two factorizations.
 
     ``backend`` may be a backend name or a :class:`Factorizer`; the returned
-    ``factor_plus`` (of H + τI) is the factorizer's latest factorization.
+    ``factor_plus`` (of H + τI) is the factorizer's latest factorization. τ = zero_tol ×
+    ``scale`` (default: mean |diag H|; pass a physical scale where H itself may vanish).
     """
     t0 = time.perf_counter()
     n = H.shape[0]
-    tau = zero_tol * diag_scale(H)
+    tau = zero_tol * (diag_scale(H) if scale is None else max(float(scale), 1e-300))
     H = sp.csr_matrix(H)
     dpos = diagonal_positions(H)
     fz = backend if isinstance(backend, Factorizer) else Factorizer(backend)
@@ -472,7 +473,8 @@ def lowest_eigenvalues(H, F: Factorization, tau, n_zero, k=3, k_filter=4, maxite
         return np.zeros(0), float("nan")
 
 
-def pinv_solve(H, B, F: Factorization, tau, singular=True, rtol=1e-13, maxiter=30, k_filter=4):
+def pinv_solve(H, B, F: Factorization, tau, singular=True, rtol=1e-13, maxiter=30, k_filter=4,
+               zero_rhs=0.0):
     """x = H⁺ b for each column of ``B`` (n, k), with eigenvalues |λ| ≲ τ treated as zero.
 
     Parameters
@@ -486,6 +488,8 @@ def pinv_solve(H, B, F: Factorization, tau, singular=True, rtol=1e-13, maxiter=3
         The shift of F; eigenvalues well below it are zero modes.
     singular : bool
         H has zero modes: measure and drop Π_null b, solve, then drop Π_null x.
+    zero_rhs : float
+        A right-hand side with ‖B‖_F at or below this is zero (rounding noise): x = 0.
 
     Notes
     -----
@@ -508,7 +512,7 @@ def pinv_solve(H, B, F: Factorization, tau, singular=True, rtol=1e-13, maxiter=3
     nb = float(np.linalg.norm(B))
     for j in range(k):
         b = B[:, j]
-        if nb == 0 or not b.any():
+        if nb <= zero_rhs or not b.any():
             its.append(0)
             continue
         if singular:
@@ -582,8 +586,12 @@ def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e
         X0 = rng.standard_normal((n, 1))
         scale = diag_scale(H)
         try:
-            w, _ = spla.lobpcg(H, X0, M=M, largest=False, tol=1e-6 * np.sqrt(scale),
-                               maxiter=300)
+            import warnings
+
+            with warnings.catch_warnings():  # LOBPCG warns when it stops short: fine here
+                warnings.simplefilter("ignore")
+                w, _ = spla.lobpcg(H, X0, M=M, largest=False, tol=1e-6 * np.sqrt(scale),
+                                   maxiter=300)
             lam_min = float(w[0])
         except Exception:  # pragma: no cover - LOBPCG failure: be safe
             lam_min = 0.0

@@ -90,6 +90,7 @@ def finite_strain_moduli(model, mesh, *, eps=1e-3, scheme="one-sided", relax_tol
     E0 = asm.energy(Y0)
     signs = (1.0,) if scheme == "one-sided" else (1.0, -1.0)
     rel, aff, fields = {}, {}, {}
+    per_sign = {sg: {} for sg in signs}  # one-sided relaxed values of each sign
     statuses = []
     n_iter = 0
     for name in PROTOCOLS:
@@ -105,16 +106,20 @@ def finite_strain_moduli(model, mesh, *, eps=1e-3, scheme="one-sided", relax_tol
                 Fa = protocol_F(name, e)
             start = _deform(mesh, protocol_F(name, e))
             dE_a.append(asm.energy_change(Y0, _deform(mesh, Fa).corner_positions() - Y0))
+            # the seed relaxes to an energy minimum: saddle escapes on (a strained symmetric
+            # state can be a saddle), topology frozen in linear response
             opts = RelaxOptions(box=box_modes, force_tol=relax_tol, stress_tol=relax_tol,
-                                solver=solver, escape_saddles=False, max_iter=max_iter,
-                                t1=False)  # topology is frozen in linear response
+                                solver=solver, escape_saddles=True, max_iter=max_iter,
+                                t1=False)
             rr = relax(model, start, opts)
             n_iter += rr.n_iter
             statuses.append((name, sgn, rr.status, rr.message))
             dE_r.append(asm.energy_change(Y0, rr.mesh.corner_positions() - Y0))
+            per_sign[sgn][name] = float(2.0 * dE_r[-1] / (A0 * eps * eps))
             Ff = np.linalg.solve(mesh.box, rr.mesh.box).T  # box' = box Fᵀ
             if name == "uniaxial":
                 nus.append(-(Ff[1, 1] - 1.0) / e)
+                per_sign[sgn]["nu"] = nus[-1]
             u = rr.mesh.vertices - mesh.vertices @ Ff.T
             disp.append(sgn * (u - u.mean(axis=0)) / eps)
         denom = A0 * eps * eps * len(signs) / 2.0
@@ -144,8 +149,11 @@ def finite_strain_moduli(model, mesh, *, eps=1e-3, scheme="one-sided", relax_tol
         area=float(A0), max_force=float(f.max()), stress=ev.dE_de / A0, n_zero_modes=None,
         n_negative_modes=None, null_fraction=np.full(3, np.nan), residual=np.full(3, np.nan),
         status=status, message=message, solver=solver, method=f"finite-strain/{scheme}",
-        timings={"finite_strain": time.perf_counter() - t0}, meta={**model.meta, "eps": eps,
-                                                                   "newton_iter": n_iter},
+        timings={"finite_strain": time.perf_counter() - t0},
+        meta={**model.meta, "eps": eps, "newton_iter": n_iter,
+              "one_sided": {("+" if sg > 0 else "-"): {
+                  "G": v["shear"], "K": v["bulk"], "Y": v["uniaxial"], "nu": v["nu"],
+                  "G_xy": v["xy"]} for sg, v in per_sign.items()}},
     )
 
 

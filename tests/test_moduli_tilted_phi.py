@@ -48,7 +48,8 @@ def test_phi_ground_state_affine_shear(p0, phi, branch, r):
     mesh = pm.generate.phi_lattice(4, 2, phi, float(s["h"]), float(s["w"]))
     model = pm.Model.vertex_model(mesh, p0, r)
     assert model.energy(mesh) < 1e-25  # already a compatible ground state
-    res = pm.compute_moduli(model, mesh)
+    # fixed topology: the seed's formula is for this cell shape (a short l1 would be T1'd)
+    res = pm.compute_moduli(model, mesh, relax_options=pm.RelaxOptions(t1=False))
     assert res.status == "ok", res.message
     G_aff = float(mf.compatible_affine_shear(p0, r, phi, branch))
     l1, l2 = float(s["l1"]), float(s["l2"])

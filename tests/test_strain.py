@@ -29,7 +29,7 @@ def _order(eps, err):
 
 
 @pytest.mark.parametrize("scheme, order, eps", [
-    ("one-sided", 1.0, np.array([1e-2, 3e-3, 1e-3, 3e-4])),
+    ("one-sided", 1.0, np.array([1e-3, 3e-4, 1e-4, 3e-5])),
     ("central", 2.0, np.array([1e-2, 5e-3, 2.5e-3, 1.25e-3])),
 ])
 def test_finite_strain_converges_to_schur_at_its_order(disordered_state, scheme, order, eps):
