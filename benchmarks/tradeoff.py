@@ -96,7 +96,14 @@ def main():
     ap.add_argument("--regimes", nargs="*", default=["incompatible", "compatible"])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--png", default="tradeoff.png")
+    ap.add_argument("--replot", metavar="TABLE",
+                    help="re-plot (and re-summarize) a table this script printed earlier")
     args = ap.parse_args()
+    if args.replot:
+        rows = read_table(args.replot)
+        summary(rows)
+        plot(rows, args.png)
+        return
     regimes = {"incompatible": (3.0, 0.5), "compatible": (3.9, 0.5)}
     rows = []
     for kind in args.kinds:
@@ -132,6 +139,26 @@ def main():
               f"{q['nu']:8.1e} {q['status']:>8}")
     summary(rows)
     plot(rows, args.png)
+
+
+def read_table(path):
+    """Rows back from the printed table (for --replot)."""
+    rows = []
+    for line in open(path):
+        parts = line.split()
+        if len(parts) not in (11, 12) or parts[0] not in ("hexagonal", "disordered"):
+            continue
+        kind, regime, cells = parts[0], parts[1], int(parts[2])
+        method = " ".join(parts[3:len(parts) - 7])
+        vals = parts[-7:]
+        fam = ("schur" if method.startswith("schur/") and "rtol" not in method else
+               "schur-" + method.split("/")[1].split()[0] if method.startswith("schur/") else
+               "fs-" + method.split("/")[1].split()[0])
+        t, peak, eg, ek, ey, en = (float(x) for x in vals[:6])
+        rows.append(dict(kind=kind, regime=regime, cells=cells, method=method, family=fam,
+                         time=t, peak=peak, G=eg, K=ek, Y=ey, nu=en, err=max(eg, ek, ey, en),
+                         status=vals[-1]))
+    return rows
 
 
 def summary(rows):
@@ -171,26 +198,31 @@ def plot(rows, path):
     fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 4.5), squeeze=False)
     markers = {"schur": "o", "schur-minres": "s", "schur-cg": "D", "fs-one-sided": "^",
                "fs-central": "v"}
+    all_sizes = sorted({q["cells"] for q in rows})
+    cmap = plt.get_cmap("viridis")
+    colour = {n: cmap(i / max(1, len(all_sizes) - 1)) for i, n in enumerate(all_sizes)}
     for ax, g in zip(axes[0], groups):
         sel = [q for q in rows if (q["kind"], q["regime"]) == g]
-        sizes = sorted({q["cells"] for q in sel})
-        cmap = plt.get_cmap("viridis")
         for fam, mk in markers.items():
-            for i, n in enumerate(sizes):
+            for n in all_sizes:
                 pts = [(q["time"], max(q["err"], 1e-16)) for q in sel
                        if q["family"] == fam and q["cells"] == n]
                 if pts:
                     x, y = zip(*pts)
-                    ax.scatter(x, y, marker=mk, color=cmap(i / max(1, len(sizes) - 1)),
-                               label=f"{fam} ({n})" if True else None, s=28)
+                    ax.scatter(x, y, marker=mk, color=colour[n], s=28)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall time of the linear-response stage [s]")
         ax.set_ylabel("max relative error of G, K, Y, ν")
         ax.set_title(f"{g[0]}, {g[1]}")
         ax.grid(True, which="both", alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=7)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], ls="", marker=mk, color="k", label=fam)
+               for fam, mk in markers.items()]
+    handles += [Line2D([], [], ls="", marker="o", color=colour[n], label=f"{n} cells")
+                for n in all_sizes]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(path, dpi=130)
     print(f"wrote {path}")

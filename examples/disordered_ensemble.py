@@ -26,9 +26,10 @@ KEYS = ("G", "K", "Y", "nu")
 
 
 def one(args):
-    cells, seed, p0, r = args
+    cells, seed, p0, r, max_iter = args
     mesh = pm.generate.voronoi(cells, seed=seed)
-    res = pm.compute_moduli(pm.Model.vertex_model(mesh, p0, r), mesh)
+    res = pm.compute_moduli(pm.Model.vertex_model(mesh, p0, r), mesh,
+                            relax_options=pm.RelaxOptions(max_iter=max_iter))
     return {"seed": seed, "p0": p0, "status": res.status, "n_t1": res.n_t1,
             "n_negative_modes": res.n_negative_modes, "n_zero_modes": res.n_zero_modes,
             "max_force": res.max_force, "energy": res.energy,
@@ -38,16 +39,16 @@ def one(args):
 
 
 def vanishing_point(p0s, G, floor):
-    """Linear zero crossing of G(p0) between the last point above ``floor`` and the next."""
+    """Linear zero crossing of G(p0) extrapolated from the last two points above ``floor``
+    (None when fewer than two points are above it or G does not decrease there)."""
     above = np.flatnonzero(G > floor)
-    if len(above) == 0 or above[-1] == len(G) - 1:
+    if len(above) < 2:
         return None
     i = above[-1]
-    if i == 0:
-        return float(p0s[0])
-    # extrapolate the last two points above the floor to G = 0
     x0, x1, g0, g1 = p0s[i - 1], p0s[i], G[i - 1], G[i]
-    return float(x1 - g1 * (x1 - x0) / (g1 - g0)) if g1 != g0 else float(x1)
+    if g1 >= g0:
+        return None
+    return float(x1 - g1 * (x1 - x0) / (g1 - g0))
 
 
 def main(argv=None):
@@ -58,11 +59,14 @@ def main(argv=None):
     ap.add_argument("--p0", type=float, nargs="*",
                     default=[round(x, 2) for x in np.arange(3.0, 4.01, 0.1)])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--max-iter", type=int, default=1500,
+                    help="Newton iterations per relaxation (the fluid side needs many)")
     ap.add_argument("--out", default="out/disordered_ensemble")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(args.cells, s, p0, args.r) for p0 in args.p0 for s in range(1, args.seeds + 1)]
+    jobs = [(args.cells, s, p0, args.r, args.max_iter) for p0 in args.p0
+            for s in range(1, args.seeds + 1)]
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers) as ex:
             rows = list(ex.map(one, jobs))

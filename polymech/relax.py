@@ -294,6 +294,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     ev = None
     max_t1 = opt.max_t1 if opt.max_t1 is not None else 10 * mesh.n_cells
     t1_events = []
+    swap_count = {}
     while it < opt.max_iter:
         if opt.t1:
             # threshold relative to the current mean edge (a uniformly shrinking or growing
@@ -308,7 +309,21 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                 t0 = time.perf_counter()
                 Y_old = st.corners()
                 e_old = asm.element_energies(Y_old)
-                new_mesh, recs = topology.t1(st.mesh, cand, opt.t1_new_length * t1_thr)
+                # hysteresis: a quadruple of cells swapped back and forth gets a longer new
+                # edge each time (x2), so a swap cannot ping-pong forever
+                e = st.mesh.topology.edges
+                lens = np.empty(len(cand))
+                for q, i in enumerate(cand):
+                    a_, b_ = e.verts[i]
+                    key = frozenset(e.cells[i].tolist()) | frozenset(
+                        topology._cells_at(st.mesh.topology, int(a_)).tolist()) | frozenset(
+                        topology._cells_at(st.mesh.topology, int(b_)).tolist())
+                    k = swap_count.get(key, 0)
+                    lens[q] = min(opt.t1_new_length * t1_thr * 2.0 ** k, 0.5 * t1_thr / opt.t1_threshold)
+                new_mesh, recs = topology.t1(st.mesh, cand, lens)
+                for rec in recs:
+                    key = frozenset(rec["cells"])
+                    swap_count[key] = swap_count.get(key, 0) + 1
                 if recs:
                     model = model.rebind(new_mesh)
                     asm = model.assembler

@@ -68,8 +68,9 @@ def t1_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
 
 def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     """Apply T1 swaps to the given edge ids (those sharing a cell or vertex with an earlier one
-    in the list are skipped and left for the next call). Returns the new mesh and a record
-    per swap: dict(edge=(a, b), cells=(P, Q, R, S), old_length, new_length)."""
+    in the list are skipped and left for the next call); ``new_length`` is a scalar or one
+    length per edge. Returns the new mesh and a record per swap:
+    dict(edge=(a, b), cells=(P, Q, R, S), old_length, new_length)."""
     if not len(edges):
         return mesh, []
     topo = mesh.topology
@@ -79,7 +80,8 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     box = mesh.box if mesh.periodic else np.zeros((2, 2))
     touched_cells, touched_verts = set(), set()
     records = []
-    for i in edges:
+    lengths = np.broadcast_to(np.asarray(new_length, dtype=float), (len(edges),))
+    for i, new_len in zip(edges, lengths):
         a, b = (int(x) for x in e.verts[i])
         P, Q = (int(x) for x in e.cells[i])
         R = int(next(iter(set(_cells_at(topo, a).tolist()) - {P, Q})))
@@ -87,7 +89,7 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
         group = {P, Q, R, S}
         if group & touched_cells or {a, b} & touched_verts:
             continue
-        rec = _swap(cells, verts, box, a, b, P, Q, R, S, new_length)
+        rec = _swap(cells, verts, box, a, b, P, Q, R, S, float(new_len))
         if rec is None:
             continue
         touched_cells |= group
