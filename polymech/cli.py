@@ -110,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--force-tol", type=_finite("--force-tol"), default=1e-10)
     m.add_argument("--box", type=_finite("--box"), nargs=4, metavar=("A1X", "A1Y", "A2X", "A2Y"),
                    help="periodic box (rows = lattice vectors) for files without one")
+    m.add_argument("--unit-area", action="store_true",
+                   help="rescale the mesh to unit mean cell area first (e.g. label images, "
+                        "which come in pixels)")
     m.add_argument("-o", "--output", help="write the HDF5 results file")
     m.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -189,6 +192,9 @@ def _moduli(args, argv):
     from .relax import RelaxOptions
 
     mesh = _read(args)
+    if args.unit_area:
+        s = 1.0 / np.sqrt(np.mean(mesh.cell_areas()))
+        mesh = mesh.with_geometry(mesh.vertices * s, None if mesh.box is None else mesh.box * s)
     model = Model.vertex_model(mesh, args.p0, args.r,
                                tension=args.tension if args.tension else None)
     if not (0 < abs(args.strain) < 0.5):

@@ -369,7 +369,8 @@ class PolygonMesh:
         vertex ids in range, no unused vertices, no repeated corner, positive (counter-clockwise)
         areas, no self-intersecting cell, every edge shared by at most two cells with opposite
         orientation (exactly two when periodic), a box with positive determinant, cells tiling
-        the box (total area = box area) and cell data of length C.
+        the box (total area = box area), cell data of length C, and parameters (K, A0, Gamma,
+        P0) finite with K, Gamma >= 0.
 
         Returns
         -------
@@ -414,6 +415,15 @@ class PolygonMesh:
             if len(arr) != self.n_cells:
                 raise MeshError(f"cell data '{name}' has length {len(arr)}, expected "
                                 f"{self.n_cells} (one value per cell)")
+            if name in PARAMETER_NAMES:
+                a = np.asarray(arr, dtype=float)
+                bad = ~np.isfinite(a)
+                if bad.any():
+                    c = int(np.flatnonzero(bad)[0])
+                    raise MeshError(f"cell data '{name}' is not finite (cell {c}: {a[c]})")
+                if name in ("K", "Gamma") and (a < 0).any():
+                    c = int(np.flatnonzero(a < 0)[0])
+                    raise MeshError(f"cell data '{name}' must be >= 0 (cell {c}: {a[c]:.6g})")
         topo = self.topology
         # repeated corner: same (vertex, image) twice in one cell
         cell = topo.cell_of_corner

@@ -1,8 +1,9 @@
 """Read and write polygon meshes.
 
 Reading (CONVENTIONS.md §4): ``.vtu``/``.vtk``/``.vtp`` through VTK (pyvista), which keeps cell
-order and field data; every other meshio format through meshio; polymech's own results file
-(``.h5``) through :mod:`polymech.io.results`. Cells may be polygons of mixed sizes, triangles
+order and field data; every other meshio format through meshio; ``.h5`` is polymech's own
+results file (:mod:`polymech.io.results`) or a tyssue dataset (:mod:`polymech.io.tyssue`);
+``.npy``/``.png``/``.tif`` are label images (:mod:`polymech.io.labels`, pixel units). Cells may be polygons of mixed sizes, triangles
 and quads; z must be 0 or constant. The mesh is periodic when the file carries field data
 ``box`` (2×2, rows the lattice vectors) or a box is passed; corner images come from field data
 ``images`` when present (polymech writes it), else each edge is unwrapped by the fractional
@@ -27,6 +28,18 @@ from ..mesh import PARAMETER_NAMES, PolygonMesh
 log = logging.getLogger(__name__)
 
 VTK_EXT = (".vtu", ".vtk", ".vtp")
+LABEL_EXT = (".npy", ".png", ".tif", ".tiff")
+
+
+def _is_tyssue(path):
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return "schema" not in f.attrs and all(
+                k in f or f"{k}_df" in f for k in ("vert", "edge", "face"))
+    except OSError:
+        return False
 VTK_POLYGON, VTK_TRIANGLE, VTK_QUAD = 7, 5, 9
 
 
@@ -55,11 +68,21 @@ def write_mesh(mesh: PolygonMesh, path, cell_data=None):
 
     if mesh.periodic:
         log.warning("%s: the %s format cannot carry the periodic box; it is dropped", path, ext)
-    blocks = [("triangle" if b.k == 3 else "quad" if b.k == 4 else "polygon", b.verts)
-              for b in mesh.topology.buckets]
-    cdata = {k: [np.asarray(v)[c] for c in (bb.cells for bb in mesh.topology.buckets)]
-             for k, v in cd.items()}
-    meshio.Mesh(pts, blocks, cell_data=cdata).write(path)
+    # one block per run of consecutive cells with the same side count: the cell order survives
+    sides = np.diff(mesh.offsets)
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(sides)) + 1, [mesh.n_cells]])
+    blocks, runs = [], []
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        k = int(sides[lo])
+        conn = mesh.indices[mesh.offsets[lo]:mesh.offsets[hi]].reshape(hi - lo, k)
+        blocks.append(("triangle" if k == 3 else "quad" if k == 4 else "polygon", conn))
+        runs.append((lo, hi))
+    cdata = {k: [np.asarray(v)[lo:hi] for lo, hi in runs] for k, v in cd.items()}
+    try:
+        meshio.Mesh(pts, blocks, cell_data=cdata).write(path)
+    except Exception as exc:  # meshio: format cannot hold polygons, unknown suffix, ...
+        raise MeshError(f"{path}: cannot write this format ({type(exc).__name__}: {exc})") \
+            from None
     return path
 
 
@@ -75,10 +98,20 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
     ext = os.path.splitext(path)[1].lower()
     if ext in (".h5", ".hdf5"):
         from .results import read_results
+        from .tyssue import read_tyssue
 
-        mesh = read_results(path).mesh
+        if _is_tyssue(path):
+            mesh = read_tyssue(path, box=box)
+        else:
+            mesh = read_results(path).mesh
+            if box is not None:
+                mesh = mesh.with_geometry(mesh.vertices, np.asarray(box, dtype=float))
+    elif ext in LABEL_EXT:
+        from .labels import labels_to_mesh, read_label_image
+
         if box is not None:
-            mesh = mesh.with_geometry(mesh.vertices, np.asarray(box, dtype=float))
+            raise MeshError(f"{path}: a label image is an open patch; it takes no box")
+        mesh, info = labels_to_mesh(read_label_image(path))
     else:
         if ext in VTK_EXT:
             pts, cells, cd, fd = _read_vtk(path)
@@ -96,24 +129,30 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
 def _sniff_vtk(path, ext):
     with open(path, "rb") as fh:
         head = fh.read(256).lstrip()
+        fh.seek(max(0, os.path.getsize(path) - 64))
+        tail = fh.read().rstrip()
     if ext == ".vtk":
         if not head.startswith(b"# vtk DataFile"):
             raise MeshError(f"{path}: not a readable VTK file (no '# vtk DataFile' header)")
     elif not (head.startswith(b"<?xml") or head.startswith(b"<VTKFile")):
         raise MeshError(f"{path}: not a readable VTK XML file (no XML header)")
+    elif not tail.endswith(b"</VTKFile>"):
+        raise MeshError(f"{path}: not a readable VTK XML file (truncated: no closing "
+                        "</VTKFile>)")
 
 
 class _QuietVTK:
-    """Keep VTK's own error printing off stderr; errors become MeshError instead."""
+    """Keep VTK's own error printing off stderr; what it reported is kept in ``messages``
+    (pyvista turns VTK errors into warnings) so that it can become a MeshError."""
 
     def __enter__(self):
         import warnings
 
         from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
 
-        self._warn = warnings.catch_warnings()
-        self._warn.__enter__()
-        warnings.simplefilter("ignore")
+        self._warn = warnings.catch_warnings(record=True)
+        self.messages = self._warn.__enter__()
+        warnings.simplefilter("always")
         self._prev = vtkObject.GetGlobalWarningDisplay()
         vtkObject.GlobalWarningDisplayOff()
         self._verb = vtkLogger.GetCurrentVerbosityCutoff()
@@ -136,14 +175,22 @@ class _QuietVTK:
 def _read_vtk(path):
     import pyvista as pv
 
-    _sniff_vtk(path, os.path.splitext(path)[1].lower())
+    ext = os.path.splitext(path)[1].lower()
+    _sniff_vtk(path, ext)
+    quiet = _QuietVTK()
     try:
-        with _QuietVTK():
+        with quiet:
             grid = pv.read(path)
     except Exception as exc:  # VTK raises a zoo of types
         raise MeshError(f"{path}: not a readable VTK file ({type(exc).__name__}: "
                         f"{str(exc).strip().splitlines()[0] if str(exc).strip() else 'unknown'})"
                         ) from None
+    errors = [str(w.message).strip() for w in quiet.messages if "rror" in str(w.message)]
+    if errors:
+        first = errors[0].splitlines()[-1].strip().strip('"')
+        raise MeshError(f"{path}: not a readable VTK file (VTK: {first[:160]})")
+    if ext == ".vtu":
+        _check_declared_arrays(path, grid)
     if grid is None or not hasattr(grid, "points"):
         raise MeshError(f"{path}: not a readable VTK mesh")
     if hasattr(grid, "celltypes"):
@@ -166,6 +213,33 @@ def _read_vtk(path):
     cd = {k: np.asarray(grid.cell_data[k]) for k in grid.cell_data.keys()}
     fd = {k: np.asarray(grid.field_data[k]) for k in grid.field_data.keys()}
     return pts, cells, cd, fd
+
+
+def _check_declared_arrays(path, grid):
+    """Cell data arrays named in the XML header but not delivered by VTK were malformed (VTK
+    drops an array of the wrong length silently)."""
+    import re
+
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 20).decode("latin-1")
+    m = re.search(r"<CellData[^>]*>(.*?)</CellData>", head, re.S)
+    if not m:
+        return
+    for tag, body in re.findall(r"(<DataArray[^>]*>)(.*?)</DataArray>", m.group(1), re.S):
+        name = re.search(r'Name="([^"]+)"', tag)
+        name = name.group(1) if name else "?"
+        ncomp = re.search(r'NumberOfComponents="(\d+)"', tag)
+        ncomp = int(ncomp.group(1)) if ncomp else 1
+        ntup = re.search(r'NumberOfTuples="(\d+)"', tag)
+        if ntup:
+            n = int(ntup.group(1))
+        elif 'format="ascii"' in tag:
+            n = len(body.split()) // max(ncomp, 1)
+        else:
+            n = grid.n_cells
+        if name not in grid.cell_data.keys() or n != grid.n_cells:
+            raise MeshError(f"{path}: cell data '{name}' has {n} values for {grid.n_cells} "
+                            "cells (one per cell expected)")
 
 
 def _polydata_cells(faces):

@@ -54,10 +54,15 @@ def _read_tables(path, names=("vert", "edge", "face")) -> dict:
             if key is None:
                 raise MeshError(f"{path}: no '{name}' table (not a tyssue dataset)")
             g = f[key]
+            if not isinstance(g, h5py.Group):
+                raise MeshError(f"{path}: '{key}' is not a pandas table (not a tyssue dataset)")
             if "table" in g:  # pandas "table" format
                 out[name] = None
-            else:
+                continue
+            try:
                 out[name] = _fixed_frame(g)
+            except (KeyError, ValueError, TypeError) as exc:
+                raise MeshError(f"{path}: the '{key}' table is malformed ({exc})") from None
     if any(v is None for v in out.values()):
         try:
             import pandas as pd
