@@ -205,7 +205,7 @@ def _moduli(args, argv):
                                                     t1=not args.no_t1,
                                                     t1_threshold=args.t1_threshold),
                          method=args.method, eps=args.strain, scheme=args.scheme,
-                         check=args.check, spectrum=args.spectrum)
+                         check=True if args.check else "auto", spectrum=args.spectrum)
     if args.output:
         cmd = "polymech " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                else sys.argv[1:]))

@@ -38,6 +38,9 @@ from .relax import RelaxOptions, RelaxResult, relax as _relax
 
 log = logging.getLogger(__name__)
 
+#: floppy states up to this many vertices are tested for a one-sided response automatically
+AUTO_CHECK_VERTICES = 20000
+
 
 @dataclass
 class Moduli:
@@ -208,7 +211,7 @@ def free_dofs(mesh) -> np.ndarray:
 
 def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6,
                  force_tol=1e-8, rtol=1e-13, count_zero=True,
-                 iterative_rtol=1e-10, spectrum=False) -> ModuliResult:
+                 iterative_rtol=1e-10, spectrum=False, relax_force_tol=None) -> ModuliResult:
     """Affine and relaxed moduli at the given state (no relaxation).
 
     Parameters
@@ -253,15 +256,17 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
         fz = solvers.Factorizer(backend)
         # the eigenvalue scale: H's diagonal, or the affine stiffness per vertex where H
         # vanishes (a state whose every mode is floppy)
+        L2 = float(np.mean(mesh.edge_lengths())) ** 2  # d2E/de2 is an energy, H energy/length²
         h_scale = max(solvers.diag_scale(H) if H.nnz else 0.0,
-                      float(np.abs(ev.d2E_de2).max()) / max(mesh.n_vertices, 1))
+                      float(np.abs(ev.d2E_de2).max()) / (max(mesh.n_vertices, 1) * L2))
         mc = solvers.count_modes(H, zero_tol, fz, need_zero=count_zero, scale=h_scale)
         timings["factorization"] = time.perf_counter() - t1
         n_neg, n_zero = mc.n_negative, mc.n_zero
         singular = (n_zero is None) or (n_zero > 0)
         t2 = time.perf_counter()
         # Ξ at rounding level (it vanishes identically, e.g. by symmetry) is no forcing
-        xi_zero = 1e-12 * np.sqrt(h_scale * max(float(np.abs(ev.d2E_de2).max()), 1e-300))
+        xi_zero = 1e-12 * np.sqrt(h_scale * max(float(np.abs(ev.d2E_de2).max()), 1e-300)
+                                  / max(mesh.n_vertices, 1))
         X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=singular,
                                     rtol=rtol, zero_rhs=xi_zero)
         timings["solve"] = time.perf_counter() - t2
@@ -286,6 +291,8 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
     if n_zero is not None:
         n_zero_total = n_zero + (2 if mesh.periodic else 0)
     status, message = "ok", ""
+    if relax_force_tol is not None:
+        force_tol = max(force_tol, 100 * relax_force_tol)
     if maxf > force_tol:
         status = "not_converged"
         message = f"the state is not force balanced (max vertex force {maxf:.3g} > {force_tol:g})"
@@ -297,9 +304,12 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
         k = int(np.nanargmax(rep.null_fraction))
         status = "singular"
         message = (f"the strain forcing Xi_{MODE_NAMES[k]} has a component "
-                   f"{rep.null_fraction[k]:.3g} (relative) in the null space of H: zero modes "
-                   "couple to the strain at first order, so the linear response is not a "
-                   "curvature (one-sided or non-analytic)")
+                   f"{rep.null_fraction[k]:.3g} (relative to |Xi|) on modes with |eigenvalue| "
+                   f"<= tau = {tau:.2g} ({n_zero_total} such modes): zero (or nearly zero) modes "
+                   "couple to the strain at first order, so there is no linear response at this "
+                   "resolution — a one-sided response (kink), or a near-critical state whose "
+                   "soft modes fall below the zero threshold (e.g. p0 within ~tau/r of p*; "
+                   "try a smaller zero_tol)")
     elif not rep.converged or rep.residual.max() > max(1e-6, 10 * iterative_rtol):
         status = "not_converged"
         message = f"the Schur solve did not converge (relative residual {rep.residual.max():.3g})"
@@ -342,15 +352,18 @@ def _undefined(model, rres, seconds) -> ModuliResult:
 
 def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol=1e-8,
                    singular_tol=1e-6, relax_options: RelaxOptions | None = None,
-                   method="schur", eps=1e-3, scheme="one-sided", check=False,
+                   method="schur", eps=1e-3, scheme="one-sided", check="auto",
                    spectrum=False) -> ModuliResult:
     """Relax ``mesh`` (vertices, and box unless ``box=False``), then the moduli.
 
     ``method="schur"`` (default): the sparse Schur complement (:func:`schur_moduli`).
     ``method="finite-strain"``: the seed's protocol (:func:`polymech.strain.
     finite_strain_moduli`) with strain ``eps`` and ``scheme`` ("one-sided" or "central").
-    ``check=True`` recomputes the result by the other route (central finite strain at
-    ε = 1e-4 for a Schur result) and stores the relative disagreement in ``result.check``.
+    ``check=True`` recomputes the result by the other route (±ε finite strain at ε = 1e-4
+    for a Schur result) and stores the disagreement and both one-sided values in
+    ``result.check``; a response that differs between +ε and −ε is flagged ``singular``.
+    ``check="auto"`` (default) does so for floppy states (zero modes beyond the translations)
+    of up to ``AUTO_CHECK_VERTICES`` vertices; ``False`` never.
 
     The result's status is the first problem found: a relaxation that collapsed (then the
     moduli are NaN — a collapsed tissue has none), did not converge or stayed on a saddle, else
@@ -369,7 +382,8 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
             return _undefined(model, rres, time.perf_counter() - t0)
     if method == "schur":
         res = schur_moduli(model, state, solver=solver, zero_tol=zero_tol,
-                           singular_tol=singular_tol, spectrum=spectrum)
+                           singular_tol=singular_tol, spectrum=spectrum,
+                           relax_force_tol=None if rres is None else rres.force_tol)
     elif method == "finite-strain":
         from .strain import finite_strain_moduli
 
@@ -387,13 +401,18 @@ def compute_moduli(model, mesh, *, relax=True, box=True, solver="auto", zero_tol
             res.status, res.message = rres.status, rres.message
         elif rres.message and res.status == "ok":
             res.message = rres.message
-    if res.method == "schur" and res.status == "ok" and not check and res.mesh.periodic:
-        # zero modes beyond the translations but no linear relaxation at all: the response may
-        # be one-sided (a kink); test it at finite strain (cheap: such states are small/rare)
+    if (check == "auto" and res.method == "schur" and res.status == "ok"
+            and res.mesh.periodic):
+        # a floppy state (zero modes beyond the translations) may respond one-sidedly — a kink
+        # rather than a curvature, e.g. near p* or at 120° junctions with unequal edges: test
+        # it at ±ε finite strain (8 fixed-topology relaxations) up to a size where that stays
+        # cheap; larger floppy meshes say so in the message
         n0 = res.n_zero_modes or 0
-        if n0 > 2 and np.abs(res.relaxed.C - res.affine.C).max() <= 1e-12 * max(
-                np.abs(res.affine.C).max(), 1e-300):
-            check = True
+        check = n0 > 2 and res.mesh.n_vertices <= AUTO_CHECK_VERTICES
+        if n0 > 2 and not check and not res.message:
+            res.message = (f"floppy state ({n0} zero modes): one-sided (non-analytic) response "
+                           "not tested at this size; use check=True / --check")
+    check = check is True
     if check and res.status in ("ok", "singular"):
         _apply_check(res, cross_check(model, res))
     res.timings["total"] = time.perf_counter() - t0

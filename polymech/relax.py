@@ -138,6 +138,9 @@ class RelaxResult:
         Per swap: edge (a, b), cells (P, Q, R, S), old and new length, energy change.
     min_edge : float
         Shortest edge of the final state.
+    force_tol, stress_tol : float
+        The tolerances used: the requested ones, raised to the rounding floor where the model's
+        stiffnesses make them unreachable (e.g. r = 1e6).
     """
 
     mesh: object
@@ -160,6 +163,8 @@ class RelaxResult:
     n_t1: int = 0
     t1_events: list = field(default_factory=list)
     min_edge: float = float("nan")
+    force_tol: float = float("nan")
+    stress_tol: float = float("nan")
 
 
 class _State:
@@ -235,6 +240,29 @@ class _State:
         return g, A
 
 
+def _rounding_floor(model, mesh):
+    """Forces and stresses below which rounding dominates: a vertex force is a sum of terms as
+    large as K(|A|+|A0|)L and Γ(P+|P0|), so it cannot be resolved below ~eps times that (at
+    r = 1e6 an absolute 1e-10 is below rounding). Returns (force floor, stress floor)."""
+    eps = np.finfo(float).eps
+    A = np.abs(mesh.cell_areas())
+    P = mesh.cell_perimeters()
+    L = float(np.mean(mesh.edge_lengths()))
+    par = model.cell_parameters()
+    s = np.zeros(mesh.n_cells)
+    if "K" in par:
+        s += np.asarray(par["K"]) * (A + np.abs(par["A0"])) * L
+    if "Gamma" in par:
+        s += np.asarray(par["Gamma"]) * (P + np.abs(par["P0"]))
+    t = model.term("tension")
+    lam = float(np.abs(t.Lambda).max()) if t is not None else 0.0
+    fscale = float(s.max() if len(s) else 0.0) + lam
+    nnz = len(mesh.indices)
+    f_floor = 64 * eps * fscale
+    s_floor = 64 * eps * fscale * L * np.sqrt(nnz) / max(mesh.area(), 1e-300)
+    return f_floor, s_floor
+
+
 def _scaled(H, s):
     """S H S for S = diag(s), keeping the pattern of H exactly."""
     rows = np.repeat(np.arange(H.shape[0]), np.diff(H.indptr))
@@ -293,6 +321,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     it = 0
     ev = None
     max_t1 = opt.max_t1 if opt.max_t1 is not None else 10 * mesh.n_cells
+    f_floor = s_floor = None
+    ftol, stol = opt.force_tol, opt.stress_tol
     t1_events = []
     swap_count = {}
     while it < opt.max_iter:
@@ -363,7 +393,10 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         gs = s * g
         metric = max(maxf, smax)
         polishing = False
-        met = maxf <= opt.force_tol and smax <= opt.stress_tol and last_step <= step_tol
+        if it == 0 or f_floor is None:
+            f_floor, s_floor = _rounding_floor(model, st.mesh)
+            ftol, stol = max(opt.force_tol, f_floor), max(opt.stress_tol, s_floor)
+        met = maxf <= ftol and smax <= stol and last_step <= step_tol
         if met:
             # polish: Newton converges quadratically, so a few more steps reach rounding level
             # (moduli at a residual stress σ are off by O(σ))
@@ -490,7 +523,11 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         ev = asm.evaluate(st.corners(), order=1, mixed=mesh.periodic)
     maxf, stress = _metrics(st, ev)
     if status == "not_converged" and not message:
-        message = f"max force {maxf:.3g} > {opt.force_tol:g}"
+        message = f"max force {maxf:.3g} > {ftol:g}"
+    if ftol > opt.force_tol or stol > opt.stress_tol:
+        note = (f"tolerances raised to the rounding floor of this model (force {ftol:.2g}, "
+                f"stress {stol:.2g}): its forces are sums of terms up to ~{ftol / 64 / 2.2e-16:.2g}")
+        message = f"{message}; {note}" if message else note
     lengths = st.mesh.edge_lengths()
     min_edge = float(lengths.min()) if len(lengths) else float("nan")
     if status in ("not_converged", "ok") and min_edge < 1e-4 * L_ref:
@@ -525,7 +562,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         n_negative_start=n_neg_start,
         used_fallback=used_fallback, collapsed_cells=coll, history=history, timings=timings,
         solver=backend, model=model, n_t1=len(t1_events), t1_events=t1_events,
-        min_edge=min_edge,
+        min_edge=min_edge, force_tol=ftol, stress_tol=stol,
     )
 
 
