@@ -265,23 +265,23 @@ class PolygonMesh:
             y = y + self.images @ self.box
         return y
 
-    def cell_areas(self) -> np.ndarray:
-        """Signed cell areas (positive for counter-clockwise), (C,)."""
-        from .geometry import polygon_area
+    def _per_cell(self, kernel) -> np.ndarray:
+        """Apply a polygon kernel (n, k, 2) → (n,) bucket by bucket; returns (C,)."""
         out = np.empty(self.n_cells)
         y = self.corner_positions()
         for b in self.topology.buckets:
-            out[b.cells] = polygon_area(y[b.pos])
+            out[b.cells] = kernel(y[b.pos])
         return out
+
+    def cell_areas(self) -> np.ndarray:
+        """Signed cell areas (positive for counter-clockwise), (C,)."""
+        from .geometry import polygon_area
+        return self._per_cell(polygon_area)
 
     def cell_perimeters(self) -> np.ndarray:
         """Cell perimeters, (C,)."""
         from .geometry import polygon_perimeter
-        out = np.empty(self.n_cells)
-        y = self.corner_positions()
-        for b in self.topology.buckets:
-            out[b.cells] = polygon_perimeter(y[b.pos])
-        return out
+        return self._per_cell(polygon_perimeter)
 
     def edge_lengths(self) -> np.ndarray:
         """Length of every unique edge, (E,)."""
