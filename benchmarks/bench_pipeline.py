@@ -5,10 +5,10 @@
 
 Each (mesh, size, solver) runs in a fresh subprocess so that peak memory (max RSS) is its own.
 Stages: mesh generation; first assembly (builds the CSR pattern); one assembly (median of
-``--repeat``); ground state (Newton over vertices and box; Voronoi meshes without T1s are capped
-at 20 iterations and usually end not_converged — their row times the algebra, the status column
-says so); mode counting (two factorizations, H ± τI); the Schur solves. Printed as a table, with
-the solver ratio where more than one solver ran.
+``--repeat``); ground state (Newton over vertices and box; Voronoi meshes relax with T1
+transitions, capped at 300 Newton iterations, 30 at 10^5 cells — the status column says how the
+relaxation ended, the algebra is timed either way); mode counting (two factorizations, H ± τI);
+the Schur solves. Printed as a table, with the solver ratio where more than one solver ran.
 """
 
 import argparse
@@ -49,12 +49,16 @@ def one(kind, n, solver, repeat):
     t = time.perf_counter()
     opts = dict(solver=solver)
     if kind == "voronoi":
-        opts["max_iter"] = 20
+        # with T1 transitions a Voronoi tissue relaxes to a true minimum, in a few hundred
+        # Newton steps; the 10^5-cell run is capped (its status column says how it ended)
+        opts["max_iter"] = 300 if n <= 10000 else 30
     r = pm.relax(model, mesh, **opts)
     out["ground_state"] = time.perf_counter() - t
     out["newton_iter"] = r.n_iter
     out["relax_status"] = r.status
+    out["n_t1"] = r.n_t1
     state = r.mesh
+    model = r.model  # T1 swaps change the topology
     ev = model.evaluate(state)
     fr = free_dofs(state)
     H = ev.hessian[fr][:, fr].tocsr()

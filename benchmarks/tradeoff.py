@@ -3,9 +3,10 @@ seed's finite-strain protocol (one-sided and central, several ε), measured side
 
     python benchmarks/tradeoff.py [--sizes 100 1000 10000] [--repeat 3] [--png tradeoff.png]
 
-Meshes: regular hexagonal (truth: the mean field) and disordered (a hexagonal lattice with random
-per-cell A0, Γ, P0, relaxed to its disordered ground state; truth: direct Schur with PARDISO
-or SuperLU at the tightest tolerance). Regimes: incompatible (p0 = 3.0, r = 0.5) and compatible
+Meshes: regular hexagonal (truth: the mean field), disordered (a hexagonal lattice with random
+per-cell A0, Γ, P0, relaxed to its disordered ground state) and voronoi (periodic Voronoi
+relaxed with T1 transitions to a true local minimum); truth for the last two: direct Schur at
+the tightest tolerance. Regimes: incompatible (p0 = 3.0, r = 0.5) and compatible
 (p0 = 3.9, r = 0.5; truth G = Y = 0, K = ν = 1). For each mesh the ground state is computed
 once; every method then starts from it, so the times are those of the linear-response stage.
 
@@ -50,6 +51,11 @@ def methods():
 
 
 def build(kind, n, p0, r):
+    if kind == "voronoi":
+        mesh = pm.generate.voronoi(n, seed=1)
+        model = pm.Model.vertex_model(mesh, p0, r)
+        ref = pm.compute_moduli(model, mesh, relax_options=pm.RelaxOptions(max_iter=1500))
+        return ref.model, ref  # T1 transitions changed the topology: the final model
     side = max(2, int(round(np.sqrt(n) / 2)) * 2)
     mesh = pm.generate.hexagonal(side, side)
     if kind == "hexagonal":
@@ -146,7 +152,7 @@ def read_table(path):
     rows = []
     for line in open(path):
         parts = line.split()
-        if len(parts) not in (11, 12) or parts[0] not in ("hexagonal", "disordered"):
+        if len(parts) not in (11, 12) or parts[0] not in ("hexagonal", "disordered", "voronoi"):
             continue
         kind, regime, cells = parts[0], parts[1], int(parts[2])
         method = " ".join(parts[3:len(parts) - 7])

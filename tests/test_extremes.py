@@ -107,9 +107,8 @@ def test_one_sided_response_at_120_degrees_is_flagged(cells):
     else:
         s = mf.compatible_shape(p0, phi, 1)
         n = int(np.sqrt(cells))
-        mesh = pm.generate.phi_lattice(n, n // 2 if n > 2 else 2, phi, float(s["h"]),
-                                       float(s["w"])) if cells == 16 else \
-            pm.generate.phi_lattice(2, 2, phi, float(s["h"]), float(s["w"]))
+        mesh = pm.generate.phi_lattice(n, n, phi, float(s["h"]), float(s["w"]))
+    assert mesh.n_cells == cells
     model = pm.Model.vertex_model(mesh, p0, r)
     assert model.energy(mesh) < 1e-25
     res = pm.compute_moduli(model, mesh, relax=False, check=True)
