@@ -102,6 +102,9 @@ def main():
     ap.add_argument("--regimes", nargs="*", default=["incompatible", "compatible"])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--png", default="tradeoff.png")
+    ap.add_argument("--methods", nargs="*", default=None,
+                    help="only the methods whose label contains one of these strings "
+                         "(e.g. for a 10^5-cell run of a few)")
     ap.add_argument("--replot", metavar="TABLE",
                     help="re-plot (and re-summarize) a table this script printed earlier")
     args = ap.parse_args()
@@ -123,6 +126,8 @@ def main():
                 tr = truth(kind, p0, r, model, ref)
                 scale = abs(tr["K"])
                 for label, family, opts in methods():
+                    if args.methods and not any(m in label for m in args.methods):
+                        continue
                     t, peak, res = run_one(model, ref.mesh, family, opts,
                                            args.repeat if n <= 10000 else 1)
                     errs = {}
@@ -168,13 +173,14 @@ def read_table(path):
 
 
 def summary(rows):
-    print("\nwhich method when (fastest method reaching each accuracy; speed-up over the fastest "
-          "finite-strain variant reaching it, same mesh, same run):")
+    print("\nwhich method when (fastest method reaching each accuracy with status ok; speed-up "
+          "over the fastest finite-strain variant reaching it, same mesh, same run):")
     groups = sorted({(q["kind"], q["regime"], q["cells"]) for q in rows})
     for g in groups:
         sel = [q for q in rows if (q["kind"], q["regime"], q["cells"]) == g]
         for acc in (1e-4, 1e-6, 1e-8):
-            ok = [q for q in sel if q["err"] <= acc]
+            # a flagged result does not count, whatever its error
+            ok = [q for q in sel if q["err"] <= acc and q["status"] == "ok"]
             if not ok:
                 print(f"  {g[0]:>10} {g[1]:>12} {g[2]:>6}: nothing reaches {acc:g}")
                 continue

@@ -310,6 +310,12 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=1e-8, singular_tol=1e-6
                    "resolution — a one-sided response (kink), or a near-critical state whose "
                    "soft modes fall below the zero threshold (e.g. p0 within ~tau/r of p*; "
                    "try a smaller zero_tol)")
+    elif getattr(rep, "floppy", False):
+        status = "singular"
+        message = (f"iterative solver ({rep.backend}) on a floppy state: H has zero modes "
+                   "(a null-space residual), and a Krylov solve cannot tell them from soft modes "
+                   "below tau, which it amplifies instead of filtering — the moduli are not "
+                   "trustworthy; use a direct solver (it counts and filters the zero modes)")
     elif not rep.converged or rep.residual.max() > max(1e-6, 10 * iterative_rtol):
         status = "not_converged"
         message = f"the Schur solve did not converge (relative residual {rep.residual.max():.3g})"

@@ -565,7 +565,10 @@ def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e
     slightly inconsistent system; its residual is Π_null b. ``method="cg"`` is used only when
     H is non-singular (smallest eigenvalue above τ, estimated by LOBPCG with the same
     preconditioner); otherwise MINRES is run instead and the report says so — CG never runs on
-    an inconsistent singular system.
+    an inconsistent singular system. A (nearly) singular H — lowest eigenvalue below 1e-4 of
+    the scale, a floppy state — is reported (``report.floppy``): a Krylov solve cannot tell
+    zero modes from soft ones below τ and amplifies instead of filtering them, so such results
+    are flagged by :func:`polymech.moduli.schur_moduli`.
     """
     import pyamg
 
@@ -581,7 +584,7 @@ def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e
     used = method
     note = ""
     lam_min = None
-    if method == "cg":
+    if True:  # the lowest eigenvalue decides whether H is (nearly) singular, for both methods
         rng = np.random.default_rng(0)
         X0 = rng.standard_normal((n, 1))
         scale = diag_scale(H)
@@ -599,12 +602,13 @@ def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e
         # (possibly) singular: CG is not risked there
         if lam_min <= 1e-4 * scale:
             used = "minres"
-            note = (f"cg refused: H is singular or nearly so (lowest eigenvalue ~{lam_min:.2g}"
-                    f", scale {scale:.2g}); minres used")
+            note = (f"{'cg refused; ' if method == 'cg' else ''}H is singular or nearly so "
+                    f"(lowest eigenvalue ~{lam_min:.2g}, scale {scale:.2g})")
     X = np.zeros((n, k))
     its, res, nullf = [], np.zeros(k), np.zeros(k)
     nb = float(np.linalg.norm(B))
     ok = True
+    floppy = False
     for j in range(k):
         b = B[:, j]
         if nb == 0 or not b.any():
@@ -628,6 +632,8 @@ def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e
             # a converged least-squares residual is a null vector: Π_null b
             nullf[j] = nr / nb
             res[j] = hr / (nb * diag_scale(H))
+            if nr > 1e-12 * nb:
+                floppy = True
         else:
             # not (yet) a null vector: the null part is unknown, the residual is a residual
             nullf[j] = np.nan if used == "minres" else 0.0
@@ -636,5 +642,8 @@ def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e
     rep = SolveReport(f"iterative/{used}+amg", nullf, res, its, used, bool(ok))
     rep.setup_seconds = setup
     rep.note = note
+    # zero modes seen (a null-space residual): a Krylov solve cannot tell them from soft modes
+    # below τ, which it amplifies instead of filtering
+    rep.floppy = floppy or bool(note)
     rep.lowest_eigenvalue = lam_min
     return X, rep

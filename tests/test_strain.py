@@ -101,13 +101,20 @@ def test_every_solver_agrees_with_the_default(disordered_state, solver, tol):
     np.testing.assert_allclose(res.relaxed.C, ref.relaxed.C, rtol=tol, atol=tol * ref.relaxed.K)
 
 
-def test_cg_is_not_run_on_a_singular_system():
+def test_iterative_solvers_flag_floppy_states():
+    """In the compatible regime H is singular: CG is not run (MINRES is), and the result is
+    flagged, since a Krylov solve cannot filter the zero modes (on a disordered floppy state it
+    can be off by 1e-4 although its residual is 1e-10)."""
     mesh = pm.generate.hexagonal(6, 6)
     model = pm.Model.vertex_model(mesh, 4.2, 0.3)
     ref = pm.compute_moduli(model, mesh)
+    assert ref.status == "ok" and ref.n_zero_modes > 2
+    for solver in ("cg", "minres"):
+        res = pm.schur_moduli(model, ref.mesh, solver=solver, iterative_rtol=1e-10)
+        assert "minres" in res.solver
+        assert res.status == "singular" and "floppy" in res.message
     res = pm.schur_moduli(model, ref.mesh, solver="cg", iterative_rtol=1e-10)
-    assert "minres" in res.solver and "cg refused" in res.message
-    assert abs(res.relaxed.G) < 1e-8 and abs(res.relaxed.K - 1) < 1e-8
+    assert "floppy" in res.message
 
 
 def test_compute_moduli_finite_strain_method_and_check():
