@@ -37,14 +37,19 @@ def test_phi_mesh_incompatible_relaxes_to_hexagons(phi, h, w):
         assert _rel(getattr(res.relaxed, key), float(getattr(m, key))) < 1e-8, key
 
 
-@pytest.mark.parametrize("p0", [4.0, 4.6])
-@pytest.mark.parametrize("phi", [2.2, 2.35, 1.95])
-@pytest.mark.parametrize("branch", [1, -1])
+# the (p0, φ, branch) for which a φ-family ground state exists (l1 > 0, p0² ≥ 8 f(φ))
+PHI_CASES = [(p0, phi, br) for p0 in (4.0, 4.6) for phi in (2.2, 2.35, 1.95) for br in (1, -1)
+             if np.isfinite(mf.compatible_shape(p0, phi, br)["h"])]
+
+
+def test_phi_cases_cover_both_branches():
+    assert len(PHI_CASES) >= 8 and {br for _, _, br in PHI_CASES} == {1, -1}
+
+
+@pytest.mark.parametrize("p0, phi, branch", PHI_CASES)
 @pytest.mark.parametrize("r", [0.1, 1.0])
 def test_phi_ground_state_affine_shear(p0, phi, branch, r):
     s = mf.compatible_shape(p0, phi, branch)
-    if not np.isfinite(s["h"]):
-        pytest.skip("no such shape")
     mesh = pm.generate.phi_lattice(4, 2, phi, float(s["h"]), float(s["w"]))
     model = pm.Model.vertex_model(mesh, p0, r)
     assert model.energy(mesh) < 1e-25  # already a compatible ground state

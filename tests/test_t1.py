@@ -84,7 +84,6 @@ def test_voronoi_100_relaxes_to_a_true_minimum(p0, r):
     _check_tiling(res.mesh)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("p0", [3.0, 3.4, 3.7])
 @pytest.mark.parametrize("r", [0.1, 1.0])
 def test_voronoi_1000_relaxes_to_a_true_minimum(p0, r):
