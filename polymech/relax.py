@@ -623,7 +623,7 @@ def _lbfgs(st, asm, maxiter=2000):
     def fun(z):
         m = st.apply(z)
         if (m.cell_areas() <= 0).any():
-            return np.inf, np.zeros_like(x)
+            return np.inf, np.zeros_like(z)
         ev = asm.evaluate(m.corner_positions(), order=1, mixed=st.relax_box, reference=Y0)
         g = ev.gradient.ravel()
         if st.relax_box:

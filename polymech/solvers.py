@@ -39,7 +39,6 @@ log = logging.getLogger(__name__)
 
 BACKENDS = ("pardiso", "superlu", "cholmod", "dense")
 ITERATIVE = ("minres", "cg")
-DENSE_AUTO_LIMIT = 0  # 'auto' never picks dense; tests ask for it explicitly
 
 
 def _have_pardiso() -> bool:
@@ -67,7 +66,7 @@ def _have_cholmod() -> bool:
     global _CHOLMOD
     if _CHOLMOD is None:  # a failed import scans sys.path: do it once
         try:
-            import sksparse.cholmod  # noqa: F401
+            import sksparse.cholmod  # noqa: F401  (availability probe)
 
             _CHOLMOD = True
         except Exception:

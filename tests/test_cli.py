@@ -1,7 +1,6 @@
 """The command line as a user meets it: the README's check, JSON, exit codes, one-line errors."""
 
 import json
-import os
 import subprocess
 import sys
 

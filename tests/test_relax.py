@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 
 import polymech as pm
 from polymech import meanfield as mf

@@ -7,7 +7,6 @@ Gradient :math:`K(A-A_0)\nabla A`; Hessian
 
 from __future__ import annotations
 
-import numpy as np
 
 from .. import geometry as geo
 from .base import EnergyTerm, Local, per_element
