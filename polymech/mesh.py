@@ -515,6 +515,30 @@ class PolygonMesh:
                                 f"{int(i[s])} and {int(j[s])} cross)")
 
 
+def corner_images(steps, offsets):
+    """Per-corner images from the image step along each cell side.
+
+    Parameters
+    ----------
+    steps : int array (nnz, 2)
+        Image of the next corner relative to this one, along the side starting at each corner.
+    offsets : int array (C+1,)
+
+    Returns
+    -------
+    images : int array (nnz, 2)
+        The first corner of each cell at image 0, the others the sum of the steps before them.
+    closure : int array (C, 2)
+        Sum of the steps around each cell: non-zero where a cell wraps around the box.
+    """
+    steps = np.asarray(steps, dtype=np.int64)
+    sides = np.diff(offsets)
+    excl = np.cumsum(steps, axis=0) - steps
+    images = excl - np.repeat(excl[offsets[:-1]], sides, axis=0)
+    closure = np.add.reduceat(steps, offsets[:-1], axis=0)
+    return images, closure
+
+
 def _wrap01(s):
     """Fractional coordinates wrapped into [0, 1) (np.mod can return exactly 1.0)."""
     s = np.mod(s, 1.0)

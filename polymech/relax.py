@@ -341,15 +341,11 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                 e_old = asm.element_energies(Y_old)
                 # hysteresis: a quadruple of cells swapped back and forth gets a longer new
                 # edge each time (x2), so a swap cannot ping-pong forever
-                e = st.mesh.topology.edges
                 lens = np.empty(len(cand))
                 for q, i in enumerate(cand):
-                    a_, b_ = e.verts[i]
-                    key = frozenset(e.cells[i].tolist()) | frozenset(
-                        topology._cells_at(st.mesh.topology, int(a_)).tolist()) | frozenset(
-                        topology._cells_at(st.mesh.topology, int(b_)).tolist())
-                    k = swap_count.get(key, 0)
-                    lens[q] = min(opt.t1_new_length * t1_thr * 2.0 ** k, 0.5 * t1_thr / opt.t1_threshold)
+                    k = swap_count.get(frozenset(topology.swap_cells(st.mesh.topology, i)), 0)
+                    lens[q] = min(opt.t1_new_length * t1_thr * 2.0 ** k,
+                                  0.5 * t1_thr / opt.t1_threshold)
                 new_mesh, recs = topology.t1(st.mesh, cand, lens)
                 for rec in recs:
                     key = frozenset(rec["cells"])

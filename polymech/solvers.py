@@ -583,26 +583,26 @@ def iterative_solve(H, B, method="minres", rtol=1e-10, maxiter=5000, zero_tol=1e
     used = method
     note = ""
     lam_min = None
-    if True:  # the lowest eigenvalue decides whether H is (nearly) singular, for both methods
-        rng = np.random.default_rng(0)
-        X0 = rng.standard_normal((n, 1))
-        scale = diag_scale(H)
-        try:
-            import warnings
+    # the lowest eigenvalue decides whether H is (nearly) singular, for both methods
+    rng = np.random.default_rng(0)
+    X0 = rng.standard_normal((n, 1))
+    scale = diag_scale(H)
+    try:
+        import warnings
 
-            with warnings.catch_warnings():  # LOBPCG warns when it stops short: fine here
-                warnings.simplefilter("ignore")
-                w, _ = spla.lobpcg(H, X0, M=M, largest=False, tol=1e-6 * np.sqrt(scale),
-                                   maxiter=300)
-            lam_min = float(w[0])
-        except Exception:  # pragma: no cover - LOBPCG failure: be safe
-            lam_min = 0.0
-        # the estimate is good to ~1e-10 of the scale; anything below 1e-4 of it is treated as
-        # (possibly) singular: CG is not risked there
-        if lam_min <= 1e-4 * scale:
-            used = "minres"
-            note = (f"{'cg refused; ' if method == 'cg' else ''}H is singular or nearly so "
-                    f"(lowest eigenvalue ~{lam_min:.2g}, scale {scale:.2g})")
+        with warnings.catch_warnings():  # LOBPCG warns when it stops short: fine here
+            warnings.simplefilter("ignore")
+            w, _ = spla.lobpcg(H, X0, M=M, largest=False, tol=1e-6 * np.sqrt(scale),
+                               maxiter=300)
+        lam_min = float(w[0])
+    except Exception:  # pragma: no cover - LOBPCG failure: be safe
+        lam_min = 0.0
+    # the estimate is good to ~1e-10 of the scale; anything below 1e-4 of it is treated as
+    # (possibly) singular: CG is not risked there
+    if lam_min <= 1e-4 * scale:
+        used = "minres"
+        note = (f"{'cg refused; ' if method == 'cg' else ''}H is singular or nearly so "
+                f"(lowest eigenvalue ~{lam_min:.2g}, scale {scale:.2g})")
     X = np.zeros((n, k))
     its, res, nullf = [], np.zeros(k), np.zeros(k)
     nb = float(np.linalg.norm(B))

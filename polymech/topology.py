@@ -34,6 +34,17 @@ def _cells_at(topo, v):
     return cells[off[v]:off[v + 1]]
 
 
+def swap_cells(topo, edge):
+    """The four cells (P, Q, R, S) around edge id ``edge`` of a swappable edge (see the module
+    docstring): P, Q on its sides, R the third cell at its first vertex, S at its second."""
+    e = topo.edges
+    a, b = (int(x) for x in e.verts[edge])
+    P, Q = (int(x) for x in e.cells[edge])
+    R = int(next(iter(set(_cells_at(topo, a).tolist()) - {P, Q})))
+    S = int(next(iter(set(_cells_at(topo, b).tolist()) - {P, Q})))
+    return P, Q, R, S
+
+
 def t1_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
     """Edges shorter than ``threshold`` whose swap is possible, shortest first (edge ids).
 
@@ -83,9 +94,7 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     lengths = np.broadcast_to(np.asarray(new_length, dtype=float), (len(edges),))
     for i, new_len in zip(edges, lengths):
         a, b = (int(x) for x in e.verts[i])
-        P, Q = (int(x) for x in e.cells[i])
-        R = int(next(iter(set(_cells_at(topo, a).tolist()) - {P, Q})))
-        S = int(next(iter(set(_cells_at(topo, b).tolist()) - {P, Q})))
+        P, Q, R, S = swap_cells(topo, i)
         group = {P, Q, R, S}
         if group & touched_cells or {a, b} & touched_verts:
             continue

@@ -23,7 +23,7 @@ import os
 import numpy as np
 
 from ..errors import MeshError
-from ..mesh import PARAMETER_NAMES, PolygonMesh
+from ..mesh import PARAMETER_NAMES, PolygonMesh, corner_images
 
 log = logging.getLogger(__name__)
 
@@ -338,20 +338,12 @@ def _build(path, pts, cells, cd, fd, box):
 def _min_image(path, xy, off, conn, box):
     """Per-corner images unwrapping each cell side by the fractional minimum image."""
     s = np.linalg.solve(box.T, xy.T).T
-    sides = np.diff(off)
-    if (sides < 1).any():
+    if (np.diff(off) < 1).any():
         raise MeshError(f"{path}: a cell has no corners")
-    prev = np.arange(len(conn)) - 1
-    prev[off[:-1]] = off[:-1]  # first corner: no increment
-    d = s[conn] - s[conn[prev]]
-    inc = -np.rint(d).astype(np.int64)
-    cum = np.cumsum(inc, axis=0)
-    start = np.repeat(cum[off[:-1]] - inc[off[:-1]], sides, axis=0)
-    images = cum - start
-    # closure: the side from the last corner back to the first must also be a minimum image
-    last = off[1:] - 1
-    dl = (s[conn[off[:-1]]] + images[off[:-1]]) - (s[conn[last]] + images[last])
-    bad = np.abs(dl).max(axis=1) > 0.5
+    nxt = np.arange(1, len(conn) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    images, closure = corner_images(-np.rint(s[conn[nxt]] - s[conn]), off)
+    bad = (closure != 0).any(axis=1)
     if bad.any():
         c = int(np.flatnonzero(bad)[0])
         raise MeshError(f"{path}: cell {c} wraps around the periodic box (a side longer than "

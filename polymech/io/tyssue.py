@@ -19,7 +19,7 @@ import os
 import numpy as np
 
 from ..errors import MeshError
-from ..mesh import PolygonMesh
+from ..mesh import PolygonMesh, corner_images
 
 
 def _fixed_frame(g) -> dict:
@@ -134,11 +134,7 @@ def read_tyssue(path, box=None) -> PolygonMesh:
         else:
             dd = s[trgt] - s[srce]
             inc = -np.rint(dd).astype(np.int64)[edge_of_corner]
-        # corner k's image: the increments of the edges before it in its face (exclusive sum)
-        cum = np.cumsum(inc, axis=0)
-        excl = cum - inc
-        images = excl - np.repeat(excl[offsets[:-1]], sides, axis=0)
-        closure = np.add.reduceat(inc, offsets[:-1], axis=0)
+        images, closure = corner_images(inc, offsets)
         if (closure != 0).any():
             c = int(np.flatnonzero((closure != 0).any(axis=1))[0])
             raise MeshError(f"{path}: face {int(faces[c])} wraps around the periodic box")
