@@ -10,20 +10,22 @@ Data flow: mesh → model (energy terms) → relaxed state → linear response �
 (0.0516, 1.1916, 0.0774)
 """
 
-__version__ = "0.1.0"
-
+from ._version import __version__
 from . import generate, meanfield
 from .energy import AreaElasticity, LineTension, PerimeterElasticity
 from .errors import MeshError, ParameterError, PolymechError
+from .io import read_mesh, read_results, write_mesh, write_results
 from .mesh import PolygonMesh
 from .model import Model
-from .moduli import Moduli, ModuliResult, affine_moduli, compute_moduli, schur_moduli
-from .relax import RelaxOptions, RelaxResult, relax
-from .io import read_mesh, read_results, write_mesh, write_results
+from .relaxation import RelaxOptions, RelaxResult, relax
+from .response import (Moduli, ModuliResult, affine_moduli, compute_moduli,
+                       finite_strain_moduli, schur_moduli)
+from .status import Status
 
 __all__ = [
-    "PolygonMesh", "Model", "AreaElasticity", "PerimeterElasticity", "LineTension",
-    "relax", "RelaxOptions", "RelaxResult", "compute_moduli", "schur_moduli",
-    "affine_moduli", "Moduli", "ModuliResult", "read_mesh", "write_mesh", "read_results",
-    "write_results", "generate", "meanfield", "PolymechError", "MeshError", "ParameterError",
+    "__version__", "PolygonMesh", "Model", "AreaElasticity", "PerimeterElasticity",
+    "LineTension", "relax", "RelaxOptions", "RelaxResult", "compute_moduli", "schur_moduli",
+    "affine_moduli", "finite_strain_moduli", "Moduli", "ModuliResult", "Status", "read_mesh",
+    "write_mesh", "read_results", "write_results", "generate", "meanfield", "PolymechError",
+    "MeshError", "ParameterError",
 ]

@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .box import strain_displacements
+from .errors import ParameterError
 from .geometry import centred
 
 CHUNK = 20000  # elements per chunk
@@ -113,7 +114,7 @@ class Assembler:
         ascending order, columns 2b and 2b+1, so the data slot of a local entry is
         ``base[a, b] + α · 2 deg(a) + β`` with ``base = 4 cumdeg(a) + 2 rank(b | a)``."""
         if not self.sets:
-            raise ValueError("a model needs at least one energy term")
+            raise ParameterError("a model needs at least one energy term")
         V = self.topology.n_vertices
         keys = []
         for s in self.sets:
@@ -212,6 +213,26 @@ class Assembler:
                 arr[s.ids[lo:hi]] += self._local(s, corners[s.pos[lo:hi]], s.ids[lo:hi], 0).energy
         return out
 
+    def diagonal(self, corners, mixed=True):
+        """The Hessian's diagonal (n_dof,) and ∂²E/∂e² (3, 3) (None unless ``mixed``) without
+        assembling the sparse matrix: the masses of the FIRE phase."""
+        diag = np.zeros(self.n_dof)
+        d2E = np.zeros((3, 3)) if mixed else None
+        for s in self.sets:
+            m = s.m
+            for lo in range(0, len(s.ids), CHUNK):
+                hi = min(lo + CHUNK, len(s.ids))
+                Y = corners[s.pos[lo:hi]]
+                nb = hi - lo
+                h = self._local(s, Y, s.ids[lo:hi], 2).hessian.reshape(nb, 2 * m, 2 * m)
+                dofs = self._dofs(s.verts[lo:hi]).reshape(nb, 2 * m)
+                diag += np.bincount(dofs.ravel(), np.diagonal(h, axis1=1, axis2=2).ravel(),
+                                    minlength=self.n_dof)
+                if mixed:
+                    dX = strain_displacements(centred(Y)).reshape(nb, 2 * m, 3)
+                    d2E += np.einsum("nia,nij,njb->ab", dX, h, dX)
+        return diag, d2E
+
     def evaluate(self, corners, order=2, mixed=True, reference=None) -> Evaluation:
         """Energy, gradient and (order 2) the Hessian, Ξ, ∂E/∂e and ∂²E/∂e².
 
@@ -264,3 +285,17 @@ class Assembler:
         if d2E is not None:
             d2E = 0.5 * (d2E + d2E.T)
         return Evaluation(energy, grad.reshape(-1, 2), hess, xi, dE, d2E)
+
+
+def fixed_dofs(mesh) -> np.ndarray:
+    """DOFs held fixed in linear response: vertex 0 (periodic: pins the translations) or the
+    boundary vertices (open patch: the boundary is clamped to the affine strain)."""
+    if mesh.periodic:
+        return np.array([0, 1])
+    b = mesh.topology.boundary_vertices
+    return (2 * b[:, None] + np.arange(2)).ravel()
+
+
+def free_dofs(mesh) -> np.ndarray:
+    """The complement of :func:`fixed_dofs`: the DOFs that relax in linear response."""
+    return np.setdiff1d(np.arange(2 * mesh.n_vertices), fixed_dofs(mesh))

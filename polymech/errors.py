@@ -19,3 +19,11 @@ class MeshError(PolymechError):
 
 class ParameterError(PolymechError):
     """An energy or solver parameter outside its domain."""
+
+
+class SolverError(PolymechError):
+    """A linear-algebra request that cannot be honoured (e.g. a superseded factorization)."""
+
+
+class SceneError(PolymechError):
+    """A scene file that is not valid; the message names the section and key."""

@@ -41,6 +41,29 @@ def _cross(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
+def csr_area(corners, offsets, nxt=None):
+    """Signed areas of the CSR polygons ``corners`` (nnz, 2) / ``offsets`` (C+1,) → (C,),
+    each cell centred first (no loss of digits far from the origin)."""
+    sides = np.diff(offsets)
+    if nxt is None:
+        nxt = np.arange(1, offsets[-1] + 1)
+        nxt[offsets[1:] - 1] = offsets[:-1]
+    mean = np.add.reduceat(corners, offsets[:-1], axis=0) / sides[:, None]
+    Y = corners - np.repeat(mean, sides, axis=0)
+    return 0.5 * np.add.reduceat(_cross(Y, Y[nxt]), offsets[:-1])
+
+
+def polygon_centroid(Y):
+    """Area centroids of polygons ``Y`` (n, k, 2) → (n, 2)."""
+    m = Y.mean(axis=-2, keepdims=True)
+    Yc = Y - m
+    Yn = np.roll(Yc, -1, axis=-2)
+    w = _cross(Yc, Yn)
+    A = 0.5 * w.sum(axis=-1)
+    c = ((Yc + Yn) * w[..., None]).sum(axis=-2) / (6.0 * A[..., None])
+    return c + m[..., 0, :]
+
+
 def polygon_area(Y):
     """Signed areas of polygons ``Y`` (n, k, 2) → (n,)."""
     Y = centred(Y)

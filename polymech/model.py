@@ -88,6 +88,7 @@ class Model:
         return self.assembler.evaluate(mesh.corner_positions(), order=order, mixed=mixed)
 
     def energy(self, mesh) -> float:
+        """Total energy at the state of ``mesh``."""
         self._check(mesh)
         return self.assembler.energy(mesh.corner_positions())
 
@@ -98,12 +99,12 @@ class Model:
         ):
             raise ParameterError("mesh topology differs from the model's")
 
-    def rebind(self, mesh) -> "Model":
-        """The same terms on a mesh whose topology changed (after T1 swaps): per-cell
-        parameters carry over (cells keep their ids), per-edge ones are remapped by the pair
-        of cells an edge separates."""
-        terms = [t.remap(self.topology, mesh.topology) if t.support == "edges" else t
-                 for t in self.terms]
+    def rebind(self, mesh, cell_map=None) -> "Model":
+        """The same terms on a mesh whose topology changed: after T1 swaps per-cell parameters
+        carry over (cells keep their ids) and per-edge ones are remapped by the pair of cells
+        an edge separates; after T2 removals ``cell_map`` (new id of every old cell, −1 for a
+        removed one) drops the removed cells' parameters."""
+        terms = [t.remap(self.topology, mesh.topology, cell_map) for t in self.terms]
         return Model(mesh, terms, self.meta)
 
     def cell_parameters(self) -> dict:
@@ -115,6 +116,7 @@ class Model:
         return out
 
     def term(self, name):
+        """The term called ``name`` ("area", "perimeter", "tension", ...), or None."""
         for t in self.terms:
             if t.name == name:
                 return t

@@ -11,7 +11,7 @@ def test_newton_converges_quadratically_to_force_and_stress_1e_10():
     assert r.status == "ok"
     assert r.max_force <= 1e-10 and np.abs(r.stress).max() <= 1e-10
     assert r.n_iter < 25
-    forces = [h[1] + h[2] for h in r.history]
+    forces = [h[2] + h[3] for h in r.history]
     # the last steps gain orders of magnitude each (quadratic convergence)
     assert forces[-2] < 1e-6 * forces[-4] or forces[-2] < 1e-13
 
@@ -60,13 +60,23 @@ def test_far_start_uses_the_fallback_or_converges():
     np.testing.assert_allclose(r.mesh.cell_areas(), float(mf.mean_field(3.0, 0.5).a), rtol=1e-9)
 
 
-def test_lbfgs_fallback_alone_reaches_the_minimum_basin():
-    from polymech.relax import _State, _lbfgs
+def test_fire_phase_alone_reaches_the_minimum_basin():
+    """FIRE on its own (no hand-over) brings a perturbed start close to the ground state,
+    box included."""
+    from polymech.linalg import Factorizer
+    from polymech.relaxation import RelaxOptions
+    from polymech.relaxation.context import Context
+    from polymech.relaxation.fire import fire
+    from polymech.relaxation.state import State
 
     mesh = pm.generate.hexagonal(4, 2)
-    model = pm.Model.vertex_model(mesh, 3.0, 0.5)
-    st = _State(model, mesh, True)
-    out = _lbfgs(st, model.assembler)
-    ev = model.evaluate(out, order=1)
-    assert np.abs(ev.gradient).max() < 1e-5
-    np.testing.assert_allclose(out.cell_areas(), float(mf.mean_field(3.0, 0.5).a), rtol=1e-5)
+    rng = np.random.default_rng(1)
+    far = mesh.with_geometry(mesh.vertices + 0.05 * rng.standard_normal(mesh.vertices.shape))
+    model = pm.Model.vertex_model(far, 3.0, 0.5)
+    opts = RelaxOptions(force_tol=1e-7, stress_tol=1e-7, t1=False, t2=False)
+    ctx = Context(opts, Factorizer(), far, model)
+    out = fire(State(model, far, True), ctx, 20000, handover=False)
+    ev = model.evaluate(out.state.mesh, order=1)
+    assert out.kind == "handover" and np.abs(ev.gradient).max() < 1e-7
+    np.testing.assert_allclose(out.state.mesh.cell_areas(), float(mf.mean_field(3.0, 0.5).a),
+                               rtol=1e-6)

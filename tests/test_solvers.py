@@ -3,8 +3,9 @@ import pytest
 import scipy.sparse as sp
 
 import polymech as pm
-from polymech import solvers
-from polymech.moduli import free_dofs, schur_moduli
+from polymech import linalg as solvers
+from polymech.assembly import free_dofs
+from polymech.response import schur_moduli
 
 BACKENDS = solvers.available_backends()
 
@@ -41,7 +42,7 @@ def test_backends_agree_with_dense_pseudo_inverse(backend, p0):
     ref = Hplus @ Xi
     mc = solvers.count_modes(H, 1e-8, backend)
     assert mc.n_zero == int((~keep).sum())
-    X, rep = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau, singular=mc.n_zero > 0)
+    X, rep = solvers.pinv_solve(H, Xi, mc.factor, mc.tau, singular=mc.n_zero > 0)
     np.testing.assert_allclose(Xi.T @ X, Xi.T @ ref, rtol=1e-9, atol=1e-12)
     # the solution has no null-space component (minimal norm, like the pseudo-inverse)
     null = V[:, ~keep]
@@ -58,8 +59,8 @@ def test_noise_in_the_null_space_is_measured_and_dropped():
     assert null.shape[1] > 10
     noise = 1e-4 * np.linalg.norm(Xi) * null[:, :1] @ np.ones((1, 3)) / np.sqrt(3)
     mc = solvers.count_modes(H, 1e-8, "auto")
-    X0, _ = solvers.pinv_solve(H, Xi, mc.factor_plus, mc.tau)
-    X1, rep = solvers.pinv_solve(H, Xi + noise, mc.factor_plus, mc.tau)
+    X0, _ = solvers.pinv_solve(H, Xi, mc.factor, mc.tau)
+    X1, rep = solvers.pinv_solve(H, Xi + noise, mc.factor, mc.tau)
     np.testing.assert_allclose(rep.null_fraction, 1e-4 / np.sqrt(3), rtol=1e-3)
     # 1e-4 of noise leaves less than 1e-6 in the solution
     np.testing.assert_allclose(X1, X0, atol=1e-6 * np.abs(X0).max())

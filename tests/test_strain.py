@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import polymech as pm
-from polymech import solvers
-from polymech.strain import finite_strain_moduli
+from polymech import linalg as solvers
+from polymech.response import finite_strain_moduli
 
 
 @pytest.fixture(scope="module")

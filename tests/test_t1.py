@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import polymech as pm
-from polymech.topology import t1, t1_candidates
+from polymech.mesh.changes import t1, t1_candidates
 
 
 def _check_tiling(m):

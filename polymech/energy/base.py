@@ -55,9 +55,15 @@ class EnergyTerm:
         """Per-element parameter arrays, by name."""
         return {}
 
-    def remap(self, old_topology, new_topology) -> "EnergyTerm":
-        """The term on a new topology (edge terms: after T1 swaps renumbered the edges)."""
-        return self
+    def remap(self, old_topology, new_topology, cell_map=None) -> "EnergyTerm":
+        """The term on a new topology: after T1 swaps renumbered the edges, or T2 removals
+        (``cell_map``: new id of every old cell, −1 for removed ones) renumbered the cells.
+        Cell terms keep the parameters of the surviving cells; see
+        :meth:`polymech.energy.LineTension.remap` for edge terms."""
+        if self.support != "cells" or cell_map is None:
+            return self
+        keep = np.asarray(cell_map) >= 0
+        return type(self)(**{k: np.asarray(v)[keep] for k, v in self.parameters().items()})
 
 
 def per_element(value, n, name, nonnegative=False):

@@ -33,22 +33,30 @@ class LineTension(EnergyTerm):
     def parameters(self):
         return {"Lambda": self.Lambda}
 
-    def remap(self, old_topology, new_topology):
+    def remap(self, old_topology, new_topology, cell_map=None):
         """Per-edge tensions on a new topology, matched by the (sorted) pair of cells an edge
-        separates; edges that did not exist before (created by T1) get the mean tension of the
-        edges that disappeared (of all edges if none did)."""
+        separates (cells renumbered by ``cell_map`` after T2 removals); edges that did not
+        exist before (created by T1) get the mean tension of the edges that disappeared (of
+        all edges if none did). Where two cells share several edges (tiny periodic boxes) the
+        first one's tension is used."""
         lam = np.asarray(self.Lambda, dtype=float)
         if np.all(lam == lam[0]):
             return LineTension(float(lam[0]))
-        oc = np.sort(old_topology.edges.cells, axis=1)
+        oc = old_topology.edges.cells
+        if cell_map is not None:
+            cm = np.append(np.asarray(cell_map), -1)  # index -1 (no cell) stays -1
+            oc = cm[oc]
+        oc = np.sort(oc, axis=1)
         nc = np.sort(new_topology.edges.cells, axis=1)
-        table = {}
-        for k, (c0, c1) in enumerate(map(tuple, oc)):
-            table.setdefault((c0, c1), lam[k])
-        new_keys = set(map(tuple, nc))
-        gone = [lam[k] for k, key in enumerate(map(tuple, oc)) if key not in new_keys]
-        fill = float(np.mean(gone)) if gone else float(lam.mean())
-        return LineTension(np.array([table.get(tuple(key), fill) for key in nc]))
+        base = int(max(oc.max(initial=0), nc.max(initial=0))) + 2
+        okey = (oc[:, 0] + 1) * base + (oc[:, 1] + 1)
+        nkey = (nc[:, 0] + 1) * base + (nc[:, 1] + 1)
+        uniq, first = np.unique(okey, return_index=True)  # first edge of each cell pair
+        pos = np.clip(np.searchsorted(uniq, nkey), 0, len(uniq) - 1)
+        found = uniq[pos] == nkey
+        gone = ~np.isin(okey, nkey) & (oc.min(axis=1) >= 0)
+        fill = float(lam[gone].mean()) if gone.any() else float(lam.mean())
+        return LineTension(np.where(found, lam[first[pos]], fill))
 
     def local(self, Y, ids, order=2):
         lam = self.Lambda[ids]

@@ -24,6 +24,8 @@ import numpy as np
 
 from ..errors import MeshError
 from ..mesh import PARAMETER_NAMES, PolygonMesh, corner_images
+from ..mesh.validate import check_box
+from .paths import check_output
 
 log = logging.getLogger(__name__)
 
@@ -40,29 +42,33 @@ def _is_tyssue(path):
                 k in f or f"{k}_df" in f for k in ("vert", "edge", "face"))
     except OSError:
         return False
-VTK_POLYGON, VTK_TRIANGLE, VTK_QUAD = 7, 5, 9
+#: mesh formats polymech writes (and reads back to the same mesh)
+MESH_OUT_EXT = (".vtu", ".vtk", ".ply", ".obj")
+
+
+def check_mesh_output(path):
+    """Refuse a mesh output path before any work: an unsupported suffix, a missing folder."""
+    return check_output(path, MESH_OUT_EXT, "a mesh file (-o)")
 
 
 def write_mesh(mesh: PolygonMesh, path, cell_data=None):
-    """Write ``mesh`` (plus optional extra cell data) to ``path``; the format follows the suffix."""
+    """Write ``mesh`` (plus optional extra cell data) to ``path``; the format follows the suffix
+    (:data:`MESH_OUT_EXT`)."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
+    if ext not in MESH_OUT_EXT:
+        raise MeshError(f"{path}: cannot write '{ext}' meshes (write {', '.join(MESH_OUT_EXT)})")
     cd = dict(mesh.cell_data)
     cd.update(cell_data or {})
     pts = np.column_stack([mesh.vertices, np.zeros(mesh.n_vertices)])
     if ext in (".vtu", ".vtk"):
-        import pyvista as pv
+        from .vtk_io import unstructured_grid, write_vtk_grid
 
-        sides = np.diff(mesh.offsets)
-        cells = np.insert(mesh.indices, mesh.offsets[:-1], sides)
-        grid = pv.UnstructuredGrid(cells, np.full(mesh.n_cells, VTK_POLYGON, dtype=np.uint8),
-                                   pts)
-        for k, v in cd.items():
-            grid.cell_data[k] = np.asarray(v)
+        fd = {}
         if mesh.periodic:
-            grid.field_data["box"] = np.asarray(mesh.box, dtype=float)
-            grid.field_data["images"] = np.asarray(mesh.images, dtype=np.int64)
-        grid.save(path, binary=True)
+            fd = {"box": np.asarray(mesh.box, dtype=float),
+                  "images": np.asarray(mesh.images, dtype=np.int64)}
+        write_vtk_grid(unstructured_grid(pts, mesh.offsets, mesh.indices, cd, None, fd), path)
         return path
     import meshio
 
@@ -114,7 +120,9 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
         mesh, info = labels_to_mesh(read_label_image(path))
     else:
         if ext in VTK_EXT:
-            pts, cells, cd, fd = _read_vtk(path)
+            from .vtk_io import read_vtk
+
+            pts, cells, cd, fd = read_vtk(path)
         else:
             pts, cells, cd, fd = _read_meshio(path)
         mesh = _build(path, pts, cells, cd, fd, box)
@@ -124,134 +132,6 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
         except MeshError as exc:
             raise MeshError(f"{path}: {exc}") from None
     return mesh
-
-
-def _sniff_vtk(path, ext):
-    with open(path, "rb") as fh:
-        head = fh.read(256).lstrip()
-        fh.seek(max(0, os.path.getsize(path) - 64))
-        tail = fh.read().rstrip()
-    if ext == ".vtk":
-        if not head.startswith(b"# vtk DataFile"):
-            raise MeshError(f"{path}: not a readable VTK file (no '# vtk DataFile' header)")
-    elif not (head.startswith(b"<?xml") or head.startswith(b"<VTKFile")):
-        raise MeshError(f"{path}: not a readable VTK XML file (no XML header)")
-    elif not tail.endswith(b"</VTKFile>"):
-        raise MeshError(f"{path}: not a readable VTK XML file (truncated: no closing "
-                        "</VTKFile>)")
-
-
-class _QuietVTK:
-    """Keep VTK's own error printing off stderr; what it reported is kept in ``messages``
-    (pyvista turns VTK errors into warnings) so that it can become a MeshError."""
-
-    def __enter__(self):
-        import warnings
-
-        from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
-
-        self._warn = warnings.catch_warnings(record=True)
-        self.messages = self._warn.__enter__()
-        warnings.simplefilter("always")
-        self._prev = vtkObject.GetGlobalWarningDisplay()
-        vtkObject.GlobalWarningDisplayOff()
-        self._verb = vtkLogger.GetCurrentVerbosityCutoff()
-        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
-        logging.getLogger("pyvista").disabled = True
-        logging.getLogger().disabled = True
-        return self
-
-    def __exit__(self, *exc):
-        from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
-
-        vtkObject.SetGlobalWarningDisplay(self._prev)
-        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_WARNING)
-        logging.getLogger("pyvista").disabled = False
-        logging.getLogger().disabled = False
-        self._warn.__exit__(*exc)
-        return False
-
-
-def _read_vtk(path):
-    import pyvista as pv
-
-    ext = os.path.splitext(path)[1].lower()
-    _sniff_vtk(path, ext)
-    quiet = _QuietVTK()
-    try:
-        with quiet:
-            grid = pv.read(path)
-    except Exception as exc:  # VTK raises a zoo of types
-        raise MeshError(f"{path}: not a readable VTK file ({type(exc).__name__}: "
-                        f"{str(exc).strip().splitlines()[0] if str(exc).strip() else 'unknown'})"
-                        ) from None
-    errors = [str(w.message).strip() for w in quiet.messages if "rror" in str(w.message)]
-    if errors:
-        first = errors[0].splitlines()[-1].strip().strip('"')
-        raise MeshError(f"{path}: not a readable VTK file (VTK: {first[:160]})")
-    if ext == ".vtu":
-        _check_declared_arrays(path, grid)
-    if grid is None or not hasattr(grid, "points"):
-        raise MeshError(f"{path}: not a readable VTK mesh")
-    if hasattr(grid, "celltypes"):
-        types = np.asarray(grid.celltypes)
-        conn = np.asarray(grid.cell_connectivity)
-        off = np.asarray(grid.cell_offsets if hasattr(type(grid), 'cell_offsets')
-                         else grid.offset)
-    else:  # PolyData
-        faces = np.asarray(grid.faces) if grid.n_faces_strict else np.zeros(0, dtype=int)
-        types, conn, off = _polydata_cells(faces)
-    pts = np.asarray(grid.points, dtype=float)
-    ok = np.isin(types, (VTK_POLYGON, VTK_TRIANGLE, VTK_QUAD))
-    if len(types) == 0:
-        raise MeshError(f"{path}: the file has no cells")
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        raise MeshError(f"{path}: cell {i} has VTK type {int(types[i])}, not a polygon, "
-                        "triangle or quad")
-    cells = (off, conn)
-    cd = {k: np.asarray(grid.cell_data[k]) for k in grid.cell_data.keys()}
-    fd = {k: np.asarray(grid.field_data[k]) for k in grid.field_data.keys()}
-    return pts, cells, cd, fd
-
-
-def _check_declared_arrays(path, grid):
-    """Cell data arrays named in the XML header but not delivered by VTK were malformed (VTK
-    drops an array of the wrong length silently)."""
-    import re
-
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 20).decode("latin-1")
-    m = re.search(r"<CellData[^>]*>(.*?)</CellData>", head, re.S)
-    if not m:
-        return
-    for tag, body in re.findall(r"(<DataArray[^>]*>)(.*?)</DataArray>", m.group(1), re.S):
-        name = re.search(r'Name="([^"]+)"', tag)
-        name = name.group(1) if name else "?"
-        ncomp = re.search(r'NumberOfComponents="(\d+)"', tag)
-        ncomp = int(ncomp.group(1)) if ncomp else 1
-        ntup = re.search(r'NumberOfTuples="(\d+)"', tag)
-        if ntup:
-            n = int(ntup.group(1))
-        elif 'format="ascii"' in tag:
-            n = len(body.split()) // max(ncomp, 1)
-        else:
-            n = grid.n_cells
-        if name not in grid.cell_data.keys() or n != grid.n_cells:
-            raise MeshError(f"{path}: cell data '{name}' has {n} values for {grid.n_cells} "
-                            "cells (one per cell expected)")
-
-
-def _polydata_cells(faces):
-    sizes, conn, i = [], [], 0
-    while i < len(faces):
-        k = int(faces[i])
-        sizes.append(k)
-        conn.append(faces[i + 1:i + 1 + k])
-        i += k + 1
-    off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-    conn = np.concatenate(conn) if conn else np.zeros(0, dtype=np.int64)
-    return np.full(len(sizes), VTK_POLYGON), conn, off
 
 
 def _read_meshio(path):
@@ -314,10 +194,10 @@ def _build(path, pts, cells, cd, fd, box):
         box = np.asarray(box, dtype=float)
         if box.size != 4:
             raise MeshError(f"{path}: field data 'box' must have 4 entries (2x2), has {box.size}")
-        box = box.reshape(2, 2)
-        if not np.isfinite(box).all() or np.linalg.det(box) <= 0:
-            raise MeshError(f"{path}: box has determinant {np.linalg.det(box):.6g} <= 0 or is not "
-                            "finite")
+        try:
+            box = check_box(box.reshape(2, 2), scale=float(np.ptp(xy, axis=0).max()))
+        except MeshError as exc:
+            raise MeshError(f"{path}: {exc}") from None
         img = fd.get("images")
         if img is not None and np.asarray(img).size == 2 * len(conn):
             images = np.asarray(img, dtype=np.int64).reshape(-1, 2)

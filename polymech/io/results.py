@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,18 +52,42 @@ def write_mesh_group(g, mesh: PolygonMesh):
         g.create_dataset("box", data=mesh.box)
 
 
+@contextmanager
+def atomic_path(path):
+    """Yield a temporary path next to ``path``; on success it replaces ``path`` in one rename,
+    on any failure (or Ctrl-C) it is removed — so a killed run leaves the old file or none."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".polymech-", suffix=os.path.splitext(path)[1],
+                               dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
 def write_results(path, result, model=None, command=""):
-    """Write a :class:`~polymech.moduli.ModuliResult` (and its model's parameters) to HDF5."""
+    """Write a :class:`~polymech.response.ModuliResult` to HDF5, atomically.
+
+    The parameters written are those of ``model``, default ``result.model`` — the model of the
+    state the result holds (after T1 / T2 transitions a new one: per-edge tensions belong to
+    the final edges)."""
     import h5py
 
-    from .. import __version__
+    from .._version import __version__
 
-    path = os.fspath(path)
-    with h5py.File(path, "w") as f:
-        _attrs(f, schema=SCHEMA, schema_version=SCHEMA_VERSION, polymech_version=__version__,
-               created=_dt.datetime.now(_dt.timezone.utc).isoformat(), command=command)
-        write_result_group(f, result, model)
-    return path
+    model = result.model if model is None else model
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            _attrs(f, schema=SCHEMA, schema_version=SCHEMA_VERSION,
+                   polymech_version=__version__,
+                   created=_dt.datetime.now(_dt.timezone.utc).isoformat(), command=command)
+            write_result_group(f, result, model)
+    return os.fspath(path)
 
 
 def write_result_group(f, result, model=None):
@@ -80,7 +106,10 @@ def write_result_group(f, result, model=None):
            max_force=float(result.max_force),
            stress=None if result.stress is None else np.asarray(result.stress, dtype=float),
            n_zero_modes=result.n_zero_modes, n_negative_modes=result.n_negative_modes,
-           n_t1=int(result.n_t1), status=result.status, message=result.message)
+           n_t1=int(result.n_t1), n_t2=int(result.n_t2), status=str(result.status),
+           message=result.message)
+    if len(result.t2_cells):
+        s.create_dataset("t2_cells", data=np.asarray(result.t2_cells, dtype=np.int64))
     for name in ("affine", "relaxed"):
         mod = getattr(result, name)
         g = f.create_group(f"moduli/{name}")
@@ -90,7 +119,7 @@ def write_result_group(f, result, model=None):
     for k, v in result.fields.items():
         fg.create_dataset(k, data=v)
     d = f.create_group("diagnostics")
-    _attrs(d, solver=result.solver, method=result.method,
+    _attrs(d, solver=result.solver, method=result.method, n_factorizations=result.n_factorizations,
            null_fraction=np.asarray(result.null_fraction, dtype=float),
            residual=np.asarray(result.residual, dtype=float), tau=float(result.tau))
     t = d.create_group("timings")

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import MeshError
 from ..mesh import PolygonMesh, corner_images
+from ..mesh.validate import check_box
 
 
 def _fixed_frame(g) -> dict:
@@ -124,7 +125,11 @@ def read_tyssue(path, box=None) -> PolygonMesh:
     offsets = np.concatenate([[0], np.cumsum(sides)])
     images = None
     if box is not None:
-        box = np.asarray(box, dtype=float).reshape(2, 2)
+        try:
+            box = check_box(np.asarray(box, dtype=float).reshape(2, 2),
+                            scale=float(np.ptp(xy, axis=0).max()))
+        except MeshError as exc:
+            raise MeshError(f"{path}: {exc}") from None
         s = np.linalg.solve(box.T, xy.T).T
         if "dx" in edge and "dy" in edge:
             d = np.column_stack([edge["dx"], edge["dy"]]).astype(float)

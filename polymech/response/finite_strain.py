@@ -15,7 +15,7 @@ xy         I + (ε/2)(e_x e_yᵀ + e_y e_xᵀ)         vertices                 
 ``scheme="one-sided"`` uses +ε only (the seed's; error O(ε)); ``"central"`` averages ±ε, which
 cancels the odd terms (error O(ε²)). The affine ("constrained") moduli are the same protocols
 without relaxing the vertices. δE is computed per element without cancellation, so small ε
-does not drown in the rounding of E. The result is a :class:`~polymech.moduli.ModuliResult`
+does not drown in the rounding of E. The result is a :class:`~polymech.response.types.ModuliResult`
 like the Schur path's, with the non-affine fields (x_relaxed − x_affine)/ε per protocol; its C
 is assembled from the measured moduli (C12 = K − G, C66 = G_xy, C11 = Y + ν C12,
 C22 = 2(K + G) − C11).
@@ -27,8 +27,11 @@ import time
 
 import numpy as np
 
-from .moduli import Moduli, ModuliResult
-from .relax import RelaxOptions, relax
+from ..errors import ParameterError, PolymechError
+from ..relaxation import RelaxOptions, relax
+from ..status import Status
+from ..tolerances import STRAIN_EPS
+from .types import Moduli, ModuliResult
 
 PROTOCOLS = ("shear", "bulk", "uniaxial", "xy")
 
@@ -43,7 +46,7 @@ def protocol_F(name, eps, eyy=0.0):
         return np.diag([1 + eps, 1 + eyy])
     if name == "xy":
         return np.array([[1.0, eps / 2], [eps / 2, 1.0]])
-    raise ValueError(f"unknown protocol {name!r}")
+    raise ParameterError(f"unknown protocol {name!r} (choose from {', '.join(PROTOCOLS)})")
 
 
 def _deform(mesh, F):
@@ -59,7 +62,7 @@ def moduli_from_protocols(G, K, Y, nu, G_xy) -> Moduli:
     return Moduli(C, float(G), float(K), float(Y), float(nu), float(G_xy))
 
 
-def finite_strain_moduli(model, mesh, *, eps=1e-3, scheme="one-sided", relax_tol=1e-11,
+def finite_strain_moduli(model, mesh, *, eps=STRAIN_EPS, scheme="one-sided", relax_tol=1e-11,
                          solver="auto", max_iter=100) -> ModuliResult:
     """Affine and relaxed moduli of the reference state ``mesh`` by finite strain.
 
@@ -75,12 +78,8 @@ def finite_strain_moduli(model, mesh, *, eps=1e-3, scheme="one-sided", relax_tol
         Force (and, for uniaxial, stress) tolerance of each relaxation.
     """
     if not mesh.periodic:
-        from .errors import PolymechError
-
         raise PolymechError("the finite-strain protocol needs a periodic mesh (a box to deform)")
     if scheme not in ("one-sided", "central"):
-        from .errors import PolymechError
-
         raise PolymechError(f"scheme must be 'one-sided' or 'central', got {scheme!r}")
     eps = float(eps)
     t0 = time.perf_counter()
@@ -138,8 +137,8 @@ def finite_strain_moduli(model, mesh, *, eps=1e-3, scheme="one-sided", relax_tol
                                    aff["xy"])
     ev = model.evaluate(mesh, order=1, mixed=True)
     f = np.linalg.norm(ev.gradient, axis=1)
-    bad = [s for s in statuses if s[2] != "ok"]
-    status, message = "ok", ""
+    bad = [s for s in statuses if s[2] != Status.OK]
+    status, message = Status.OK, ""
     if bad:
         name, sgn, st, msg = bad[0]
         status = st

@@ -16,6 +16,11 @@ S (y b u) → (y a' b' u). Periodic images are carried through P's frame: a vert
 another cell is its image in P shifted by that cell's frame offset (read off a vertex the two
 cells share), so the CSR layout, the orientation and the unwrapped geometry stay valid.
 Cells keep their ids (per-cell parameters are untouched); edges are renumbered.
+
+T2 transitions remove a collapsing triangle T (corners a, b, c, each vertex trivalent): its
+three vertices merge into one at T's centroid, each of the three neighbours loses one corner,
+and T disappears. Cell ids after T are shifted down and vertices b, c are removed, so a T2
+returns the map from old to new cell ids (−1 for the removed cell) for per-cell data.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ import logging
 
 import numpy as np
 
-from .mesh import PolygonMesh
+from ..errors import MeshError
+from .polygon import PolygonMesh
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +118,112 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     return new, records
 
 
+def t2_candidates(mesh: PolygonMesh, area_threshold, edge_threshold=0.0,
+                  edge_area=None) -> np.ndarray:
+    """Triangles to remove by T2, smallest first (cell ids): area below ``area_threshold``, or
+    an edge shorter than ``edge_threshold`` with the area below ``edge_area``; each vertex
+    trivalent and each of the three neighbours distinct with at least four sides."""
+    topo = mesh.topology
+    tri = np.flatnonzero(topo.sides == 3)
+    if len(tri) == 0:
+        return tri
+    areas = mesh.cell_areas()[tri]
+    small = areas < area_threshold
+    if edge_threshold > 0:
+        y = mesh.corner_positions()
+        pos = mesh.offsets[tri][:, None] + np.arange(3)
+        Y = y[pos]
+        L = np.linalg.norm(np.roll(Y, -1, axis=1) - Y, axis=2).min(axis=1)
+        small |= (L < edge_threshold) & (areas < (np.inf if edge_area is None else edge_area))
+    cand = tri[small][np.argsort(areas[small])]
+    if len(cand) == 0:
+        return cand
+    deg = topo.vertex_degree
+    e = topo.edges
+    ok = []
+    for c in cand:
+        lo = mesh.offsets[c]
+        vs = mesh.indices[lo:lo + 3]
+        if (deg[vs] != 3).any() or len(set(vs.tolist())) != 3:
+            continue
+        sides = e.side[lo:lo + 3]
+        nb = e.cells[sides]
+        other = np.where(nb[:, 0] == c, nb[:, 1], nb[:, 0])
+        if (other < 0).any() or len(set(other.tolist())) != 3 or (topo.sides[other] < 4).any():
+            continue
+        ok.append(int(c))
+    return np.asarray(ok, dtype=int)
+
+
+def t2(mesh: PolygonMesh, cells_to_remove) -> tuple[PolygonMesh, list, np.ndarray]:
+    """Remove triangles by T2 (those sharing a vertex or a neighbour with an earlier one in the
+    list are skipped and left for the next call).
+
+    Returns
+    -------
+    mesh : PolygonMesh
+        Cells and vertices renumbered; cell data carried over (the removed cells dropped).
+    records : list of dict
+        Per removal: cell (old id), vertices (a, b, c), area, position of the merged vertex.
+    cell_map : int array (C_old,)
+        New id of every old cell, −1 for the removed ones.
+    """
+    if not len(cells_to_remove):
+        return mesh, [], np.arange(mesh.n_cells)
+    topo = mesh.topology
+    e = topo.edges
+    cells = _LazyCells(mesh)
+    verts = mesh.vertices.copy()
+    box = mesh.box if mesh.periodic else np.zeros((2, 2))
+    y = mesh.corner_positions()
+    touched, removed_cells, removed_verts, records = set(), [], [], []
+    for T in cells_to_remove:
+        T = int(T)
+        lo = mesh.offsets[T]
+        vs = [int(v) for v in mesh.indices[lo:lo + 3]]
+        sides = e.side[lo:lo + 3]
+        nb = e.cells[sides]
+        other = [int(o) for o in np.where(nb[:, 0] == T, nb[:, 1], nb[:, 0])]
+        group = set(other) | {T} | set(vs)
+        if group & touched:
+            continue
+        cT = cells[T]
+        img_T = {v: np.array(im) for v, im in cT}
+        Y = y[lo:lo + 3]
+        m = Y.mean(axis=0)  # the centroid of a triangle
+        a = vs[0]
+        verts[a] = m - img_T[a] @ box
+        # neighbour across side k (corner k → k+1) runs v[k+1] → v[k]: both become a
+        for k, N in enumerate(other):
+            cN = cells[N]
+            u, w = vs[k], vs[(k + 1) % 3]
+            shift = np.array(cN[_find(cN, u)][1]) - img_T[u]
+            iu, iw = _find(cN, u), _find(cN, w)
+            new_img = tuple(int(x) for x in img_T[a] + shift)
+            keep = [(v, im) for j, (v, im) in enumerate(cN) if j not in (iu, iw)]
+            at = min(iu, iw) if abs(iu - iw) == 1 else max(iu, iw)  # position of the pair
+            keep.insert(min(at, len(keep)), (a, new_img))
+            cells.edited[N] = keep
+        touched |= group
+        removed_cells.append(T)
+        removed_verts += vs[1:]
+        records.append({"cell": T, "vertices": tuple(vs), "area": float(mesh.cell_areas()[T]),
+                        "position": (float(m[0]), float(m[1]))})
+    if not records:
+        return mesh, [], np.arange(mesh.n_cells)
+    offsets, indices, images = cells.rebuild(drop=removed_cells)
+    keep_c = np.ones(mesh.n_cells, dtype=bool)
+    keep_c[removed_cells] = False
+    cell_map = np.where(keep_c, np.cumsum(keep_c) - 1, -1)
+    keep_v = np.ones(mesh.n_vertices, dtype=bool)
+    keep_v[removed_verts] = False
+    vmap = np.cumsum(keep_v) - 1
+    cd = {k: np.asarray(v)[keep_c] for k, v in mesh.cell_data.items()}
+    new = PolygonMesh(verts[keep_v], offsets, vmap[indices], images if mesh.periodic else None,
+                      mesh.box, cd)
+    return new, records, cell_map
+
+
 class _LazyCells:
     """Corner lists [(vertex, image), ...] of the cells a swap edits; CSR rebuilt with NumPy
     (no Python loop over the untouched cells)."""
@@ -128,15 +240,19 @@ class _LazyCells:
                               for v, im in zip(m.indices[lo:hi], m.images[lo:hi])]
         return self.edited[c]
 
-    def rebuild(self):
+    def rebuild(self, drop=()):
+        """CSR arrays of the edited mesh, without the cells in ``drop``."""
         m = self.mesh
         sides = np.diff(m.offsets).copy()
         for c, lst in self.edited.items():
             sides[c] = len(lst)
+        alive = np.ones(m.n_cells, dtype=bool)
+        alive[list(drop)] = False
+        sides[~alive] = 0
         offsets = np.concatenate([[0], np.cumsum(sides)])
         indices = np.empty(offsets[-1], dtype=np.int64)
         images = np.empty((offsets[-1], 2), dtype=np.int64)
-        keep = np.ones(m.n_cells, dtype=bool)
+        keep = alive.copy()
         keep[list(self.edited)] = False
         cell = m.topology.cell_of_corner
         src = np.flatnonzero(keep[cell])
@@ -144,17 +260,20 @@ class _LazyCells:
         indices[dst] = m.indices[src]
         images[dst] = m.images[src]
         for c, lst in self.edited.items():
+            if not alive[c]:
+                continue
             lo = offsets[c]
             indices[lo:lo + len(lst)] = [v for v, _ in lst]
             images[lo:lo + len(lst)] = [im for _, im in lst]
-        return offsets, indices, images
+        return offsets[np.concatenate([[True], alive])], indices, images
 
 
 def _find(cell, v):
     for k, (u, _) in enumerate(cell):
         if u == v:
             return k
-    raise KeyError(v)
+    raise MeshError(f"vertex {v} is not a corner of the cell being edited (inconsistent "
+                    "topology around a T1/T2)")
 
 
 def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
@@ -188,7 +307,7 @@ def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
     # Q: (u b a w) → (u b' w)
     iqb, iqa = _find(cQ, b), _find(cQ, a)
     if (iqb + 1) % len(cQ) != iqa:
-        raise RuntimeError("inconsistent orientation around a T1 edge")
+        raise MeshError(f"inconsistent orientation around the T1 edge ({a}, {b})")
     cQ.pop(iqa)
     cQ[_find(cQ, b)] = (b, img(nb_P + sQ))
     # R: (w a x) → (w b' a' x)

@@ -1,0 +1,188 @@
+"""Connectivity derived from the CSR cells: side-count buckets, unique edges, vertex → cells.
+
+A :class:`Topology` is computed lazily from ``(offsets, indices, images)``, cached, and shared
+by every mesh with the same connectivity (a relaxed state shares its start's topology).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Bucket:
+    """All cells with ``k`` sides: dense blocks for vectorized kernels.
+
+    Attributes
+    ----------
+    k : int
+        Number of sides.
+    cells : ndarray (C_k,)
+        Cell ids.
+    pos : ndarray (C_k, k)
+        CSR positions (into ``indices`` / ``images``) of the corners, in order.
+    verts : ndarray (C_k, k)
+        Vertex ids of the corners.
+    """
+
+    k: int
+    cells: np.ndarray
+    pos: np.ndarray
+    verts: np.ndarray
+
+
+@dataclass(frozen=True)
+class Edges:
+    """Unique edges of the tiling.
+
+    Attributes
+    ----------
+    pos : ndarray (E, 2)
+        CSR positions of the two ends as seen from the first cell that owns the edge, so the
+        edge vector is ``corner[pos[:, 1]] - corner[pos[:, 0]]``.
+    verts : ndarray (E, 2)
+        Vertex ids of the two ends.
+    cells : ndarray (E, 2)
+        The cell on each side (−1 where there is none: an open boundary). ``cells[:, 0]`` runs
+        the edge counter-clockwise.
+    count : ndarray (E,)
+        How many cell sides map onto the edge (2 in a valid interior edge).
+    side : ndarray (nnz,)
+        Edge id of the cell side that starts at each CSR position.
+    """
+
+    pos: np.ndarray
+    verts: np.ndarray
+    cells: np.ndarray
+    count: np.ndarray
+    side: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.verts)
+
+
+class Topology:
+    """Connectivity of a polygon mesh; every property is computed once and cached.
+
+    Parameters
+    ----------
+    offsets : int array (C+1,)
+    indices : int array (nnz,)
+    images : int array (nnz, 2)
+    n_vertices : int
+    """
+
+    def __init__(self, offsets, indices, images, n_vertices):
+        self.offsets = offsets
+        self.indices = indices
+        self.images = images
+        self.n_vertices = int(n_vertices)
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.offsets) - 1
+
+    @cached_property
+    def sides(self) -> np.ndarray:
+        """Number of corners of each cell, (C,)."""
+        return np.diff(self.offsets)
+
+    @cached_property
+    def cell_of_corner(self) -> np.ndarray:
+        """Cell id of every CSR position, (nnz,)."""
+        return np.repeat(np.arange(self.n_cells), self.sides)
+
+    @cached_property
+    def next_corner(self) -> np.ndarray:
+        """CSR position of the next corner (counter-clockwise) in the same cell, (nnz,)."""
+        nxt = np.arange(1, len(self.indices) + 1)
+        nxt[self.offsets[1:] - 1] = self.offsets[:-1]
+        return nxt
+
+    @cached_property
+    def buckets(self) -> tuple[Bucket, ...]:
+        """Cells grouped by side count (ascending k)."""
+        out = []
+        sides = self.sides
+        order = np.argsort(sides, kind="stable")
+        ks, starts = np.unique(sides[order], return_index=True)
+        ends = np.append(starts[1:], len(order))
+        for k, lo, hi in zip(ks, starts, ends):
+            cells = order[lo:hi]
+            pos = self.offsets[cells][:, None] + np.arange(k)[None, :]
+            out.append(Bucket(int(k), cells, pos, self.indices[pos]))
+        return tuple(out)
+
+    def side_keys(self, directed=False):
+        """An int64 key per cell side (corner → next corner) that is equal for the two sides of
+        one edge (``directed=False``) or for two sides run in the same direction
+        (``directed=True``); with the flip flag of each side. Falls back to row keys for
+        unusually large image steps."""
+        a = self.indices
+        nx = self.next_corner
+        b = a[nx]
+        d = self.images[nx] - self.images  # image of b relative to a, seen from this cell
+        if directed:
+            flip = np.zeros(len(a), dtype=bool)
+        else:
+            # canonical orientation: smaller vertex first; equal vertices: positive image step
+            flip = (a > b) | ((a == b) & ((d[:, 0] < 0) | ((d[:, 0] == 0) & (d[:, 1] < 0))))
+        lo = np.where(flip, b, a)
+        hi = np.where(flip, a, b)
+        dd = np.where(flip[:, None], -d, d)
+        V = max(self.n_vertices, 1)
+        if len(dd) == 0 or (np.abs(dd).max() < 8 and V < 2**24):
+            key = ((lo * V + hi) * 16 + (dd[:, 0] + 8)) * 16 + (dd[:, 1] + 8)
+        else:  # pragma: no cover - exotic meshes with long image steps
+            _, key = np.unique(np.stack([lo, hi, dd[:, 0], dd[:, 1]], 1), axis=0,
+                               return_inverse=True)
+            key = key.reshape(-1)
+        return key, flip
+
+    @cached_property
+    def edges(self) -> Edges:
+        """Unique edges; each cell side (corner → next corner) maps to one of them."""
+        key, _ = self.side_keys()
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+        start = np.flatnonzero(np.concatenate([[True], ks[1:] != ks[:-1]]))
+        count = np.diff(np.append(start, len(ks)))
+        first = order[start]  # the first owner (lowest CSR position) of each edge
+        inverse = np.empty(len(key), dtype=np.int64)
+        inverse[order] = np.repeat(np.arange(len(start)), count)
+        n_e = len(first)
+        cells = -np.ones((n_e, 2), dtype=np.int64)
+        cell = self.cell_of_corner
+        cells[:, 0] = cell[first]
+        other = np.ones(len(key), dtype=bool)
+        other[first] = False
+        cells[inverse[other], 1] = cell[other]
+        nx = self.next_corner
+        pos = np.stack([first, nx[first]], axis=1)
+        a = self.indices
+        return Edges(pos=pos, verts=np.stack([a[first], a[nx[first]]], axis=1), cells=cells,
+                     count=count, side=inverse)
+
+    @cached_property
+    def vertex_cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR (offsets (V+1,), cells) of the cells around each vertex."""
+        order = np.argsort(self.indices, kind="stable")
+        counts = np.bincount(self.indices, minlength=self.n_vertices)
+        off = np.concatenate([[0], np.cumsum(counts)])
+        return off, self.cell_of_corner[order]
+
+    @cached_property
+    def vertex_degree(self) -> np.ndarray:
+        """Number of cell corners at each vertex (its valence in a tiling), (V,)."""
+        return np.bincount(self.indices, minlength=self.n_vertices)
+
+    @cached_property
+    def boundary_vertices(self) -> np.ndarray:
+        """Vertices on an edge with one cell only (open boundary), sorted ids."""
+        e = self.edges
+        bnd = e.cells[:, 1] < 0
+        return np.unique(e.verts[bnd].ravel())

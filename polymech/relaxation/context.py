@@ -1,0 +1,95 @@
+"""What the phases of one relaxation share: options, the factorizer (its analysis survives
+across phases while the topology does), tolerances, counters, timings, history, progress."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .topology import TopologyLog
+
+
+def rounding_floor(model, mesh):
+    """Forces and stresses below which rounding dominates: a vertex force is a sum of terms as
+    large as K(|A|+|A0|)L and Γ(P+|P0|), so it cannot be resolved below ~eps times that (at
+    r = 1e6 an absolute 1e-10 is below rounding). Returns (force floor, stress floor, the
+    force scale)."""
+    eps = np.finfo(float).eps
+    A = np.abs(mesh.cell_areas())
+    P = mesh.cell_perimeters()
+    L = float(np.mean(mesh.edge_lengths()))
+    par = model.cell_parameters()
+    s = np.zeros(mesh.n_cells)
+    if "K" in par:
+        s += np.asarray(par["K"]) * (A + np.abs(par["A0"])) * L
+    if "Gamma" in par:
+        s += np.asarray(par["Gamma"]) * (P + np.abs(par["P0"]))
+    t = model.term("tension")
+    lam = float(np.abs(t.Lambda).max()) if t is not None else 0.0
+    fscale = float(s.max() if len(s) else 0.0) + lam
+    nnz = len(mesh.indices)
+    f_floor = 64 * eps * fscale
+    s_floor = 64 * eps * fscale * L * np.sqrt(nnz) / max(mesh.area(), 1e-300)
+    return f_floor, s_floor, float(np.mean(s)) + lam
+
+
+class Context:
+    """Shared state of one :func:`~polymech.relaxation.relax` call."""
+
+    def __init__(self, opts, factorizer, mesh, model):
+        self.opts = opts
+        self.fz = factorizer
+        self.t_start = time.perf_counter()
+        self.timings = {k: 0.0 for k in ("fire", "assembly", "factorization", "solve",
+                                         "line_search", "topology", "eigen")}
+        self.counters = {"energy_gradient": 0, "hessian": 0}
+        self.history = []
+        self.tlog = TopologyLog()
+        self.escapes = []
+        self.n_newton = 0
+        self.n_fire = 0
+        self.n_curvature_steps = 0
+        self.n_fallbacks = 0
+        self.n_neg_start = None
+        self.a_ref = float(np.mean(np.abs(mesh.cell_areas())))
+        self.L_ref = float(np.mean(mesh.edge_lengths()))
+        self.set_tolerances(model, mesh)
+
+    def set_tolerances(self, model, mesh):
+        """The requested tolerances, raised to the rounding floor of ``model`` at ``mesh``."""
+        f_floor, s_floor, self.force_scale = rounding_floor(model, mesh)
+        self.ftol = max(self.opts.force_tol, f_floor)
+        self.stol = max(self.opts.stress_tol, s_floor)
+
+    def evaluate(self, state, order=2):
+        """Energy and derivatives at ``state`` (mixed derivatives always: the box gradient and
+        the stress), timed and counted."""
+        t0 = time.perf_counter()
+        ev = state.assembler.evaluate(state.corners(), order=order,
+                                      mixed=order >= 2 or state.mesh.periodic)
+        self.timings["assembly"] += time.perf_counter() - t0
+        self.counters["hessian" if order >= 2 else "energy_gradient"] += 1
+        return ev
+
+    def metrics(self, state, ev):
+        """(max vertex force, max |σ| over the relaxed box modes, stress (3,) or None)."""
+        f = np.hypot(ev.gradient[:, 0], ev.gradient[:, 1])
+        maxf = float(f.max()) if len(f) else 0.0
+        stress = ev.dE_de / state.mesh.area() if state.mesh.periodic else None
+        smax = float(np.abs(stress[state.modes]).max()) if state.relax_box else 0.0
+        return maxf, smax, stress
+
+    def record(self, phase, state, energy, maxf, smax, final=False):
+        self.history.append((phase, float(energy), float(maxf), float(smax)))
+        if self.opts.progress is not None:
+            self.opts.progress({"phase": phase, "iteration": self.n_newton + self.n_fire,
+                                "energy": float(energy), "max_force": float(maxf),
+                                "max_stress": float(smax), "n_t1": self.tlog.n_t1,
+                                "n_t2": self.tlog.n_t2, "n_cells": state.mesh.n_cells,
+                                "elapsed": time.perf_counter() - self.t_start,
+                                "final": final})
+
+    def collapsed(self, state):
+        """Cells below the collapse area (× the start's mean area)."""
+        return np.flatnonzero(state.mesh.cell_areas() < self.opts.collapse_area * self.a_ref)

@@ -1,0 +1,221 @@
+r"""Ground states: :func:`relax` composes the phases of a relaxation.
+
+1. **FIRE** (:mod:`~polymech.relaxation.fire`) far from equilibrium: energy + gradient only, T1 and
+   T2 checks every few steps, until the topology has settled.
+2. **Newton** (:mod:`~polymech.relaxation.newton`) at a fixed topology, reusing the factorization's
+   symbolic analysis; a T1/T2 that becomes due ends the phase, the driver applies the batch and
+   Newton resumes (after a large batch, FIRE first). A stall falls back to FIRE.
+3. **Stability** (:mod:`~polymech.relaxation.stability`): the converged state's pinned Hessian and
+   box Schur complement; a negative mode is left by a line search along it
+   (:mod:`~polymech.relaxation.escape`) and Newton resumes. The check is kept in the result: the
+   Schur moduli of the same state reuse its factorization.
+
+Every exit is a :class:`~polymech.status.Status` with a message; nothing is rewritten after
+the fact except the vanishing-edge diagnosis of a state that stopped on a singular point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from .. import linalg
+from ..errors import ParameterError
+from ..status import Status
+from . import stability, topology
+from .context import Context
+from .escape import box_mode, line_search, lowest_vertex_mode
+from .fire import fire
+from .newton import newton
+from .options import RelaxOptions
+from .result import RelaxResult
+from .state import State
+
+log = logging.getLogger(__name__)
+
+#: a topology batch touching more than this fraction of the cells sends Newton back to FIRE
+BIG_BATCH = 0.005
+#: FIRE steps of a fallback (Newton stalled, or after a big topology batch)
+FALLBACK_STEPS = 2000
+
+
+def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult:
+    """Relax ``mesh`` to a force-balanced, stable state of ``model``: vertices, the box (unless
+    ``box=False``) and the topology (T1, T2; unless switched off).
+
+    Parameters
+    ----------
+    model : Model
+        Bound to ``mesh``'s topology.
+    mesh : PolygonMesh
+        Start state.
+    options : RelaxOptions, optional
+        Or keyword arguments of :class:`RelaxOptions` (which override ``options``).
+
+    Returns
+    -------
+    RelaxResult
+    """
+    opts = options or RelaxOptions(**kw)
+    if options is not None and kw:
+        opts = dataclasses.replace(options, **kw)
+    backend = linalg.resolve_backend(opts.solver)
+    if backend in linalg.ITERATIVE:
+        raise ParameterError(f"the relaxation needs a direct solver (Newton factorizes), not "
+                             f"'{backend}'")
+    fz = linalg.Factorizer(backend)
+    ctx = Context(opts, fz, mesh, model)
+    state = State(model, mesh, opts.box)
+    max_t1 = opts.max_t1 if opts.max_t1 is not None else 10 * mesh.n_cells
+    ev0 = ctx.evaluate(state, 1)
+    f0 = float(np.hypot(ev0.gradient[:, 0], ev0.gradient[:, 1]).max())
+    use_fire = opts.first_order == "fire" or (
+        opts.first_order == "auto" and f0 > 1e-2 * ctx.force_scale)
+    phase = "fire" if use_fire else "newton"
+    fire_budget = opts.fire_max_iter
+    status, message, stab, last_ev, coll = None, "", None, ev0, np.zeros(0, dtype=np.int64)
+    while status is None:
+        if ctx.tlog.n_t1 > max_t1:
+            status, message = Status.NOT_CONVERGED, f"more than {max_t1} T1 transitions; stopped"
+            break
+        if phase == "fire":
+            out = fire(state, ctx, fire_budget)
+            state, last_ev = out.state, out.evaluation
+            if out.kind == "collapsed":
+                status, coll = Status.COLLAPSED, out.cells
+                break
+            phase = "newton"
+            continue
+        out = newton(state, ctx)
+        state, last_ev = out.state, out.evaluation
+        if out.kind == "topology":
+            n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
+            new = topology.apply(state, opts, ctx.tlog, ctx.timings)
+            if new is None:
+                status = Status.NOT_CONVERGED
+                message = "T1/T2 transitions are due but none could be applied"
+                break
+            state = new
+            ctx.set_tolerances(state.model, state.mesh)
+            batch = ctx.tlog.n_t1 + ctx.tlog.n_t2 - n_before
+            if batch > BIG_BATCH * state.mesh.n_cells and ctx.n_fallbacks < 10:
+                ctx.n_fallbacks += 1
+                phase, fire_budget = "fire", FALLBACK_STEPS
+            continue
+        if out.kind == "collapsed":
+            status, coll = Status.COLLAPSED, out.cells
+            break
+        if out.kind == "budget":
+            status = Status.NOT_CONVERGED
+            message = f"no convergence in {opts.max_iter} Newton iterations"
+            break
+        if out.kind == "stalled":
+            if ctx.n_fallbacks < 3:
+                ctx.n_fallbacks += 1
+                phase, fire_budget = "fire", FALLBACK_STEPS
+                continue
+            status = Status.NOT_CONVERGED
+            message = "Newton stalled (no acceptable step) and the FIRE fallback did not help"
+            break
+        # converged: is it a minimum?
+        if not opts.escape_saddles:
+            status = Status.OK
+            break
+        t0 = time.perf_counter()
+        stab = stability.check(state, out.evaluation, fz, opts.zero_tol)
+        ctx.timings["eigen"] += time.perf_counter() - t0
+        if not stab.n_negative:
+            status = Status.OK
+            break
+        if len(ctx.escapes) >= opts.max_escapes:
+            status = Status.UNSTABLE
+            message = (f"{stab.n_negative} negative mode(s) remain after {len(ctx.escapes)} "
+                       "saddle escapes")
+            break
+        t0 = time.perf_counter()
+        if stab.solve.modes.n_negative:
+            lm = lowest_vertex_mode(state, out.evaluation, fz, opts.zero_tol)
+        else:
+            lm = box_mode(state, stab)
+        found = None if lm is None or lm[0] >= 0 else line_search(state, lm[1], ctx.L_ref)
+        ctx.timings["eigen"] += time.perf_counter() - t0
+        if found is None:
+            status = Status.UNSTABLE
+            message = (f"{stab.n_negative} negative mode(s) but no descent along the lowest "
+                       "one")
+            break
+        ctx.escapes.append({"eigenvalue": float(lm[0]), "energy_change": float(found[0]),
+                            "energy_before": float(out.evaluation.energy)})
+        log.info("left a saddle along a negative mode: lambda=%.3g, dE=%.3g", lm[0], found[0])
+        state = state.moved(state.apply(found[1]))
+        stab = None
+    return _finish(ctx, state, status, message, stab, last_ev, coll)
+
+
+def _finish(ctx, state, status, message, stab, ev, coll) -> RelaxResult:
+    opts = ctx.opts
+    mesh = state.mesh
+    if ev is None:
+        ev = ctx.evaluate(state, 1)
+    maxf, smax, stress = ctx.metrics(state, ev)
+    if status == Status.NOT_CONVERGED and not message:
+        message = f"max force {maxf:.3g} > {ctx.ftol:g}"
+    if ctx.ftol > opts.force_tol or ctx.stol > opts.stress_tol:
+        note = (f"tolerances raised to the rounding floor of this model (force {ctx.ftol:.2g}, "
+                f"stress {ctx.stol:.2g}): its forces are sums of terms up to "
+                f"~{ctx.ftol / 64 / 2.2e-16:.2g}")
+        message = f"{message}; {note}" if message else note
+    lengths = mesh.edge_lengths()
+    min_edge = float(lengths.min()) if len(lengths) else float("nan")
+    if status in (Status.NOT_CONVERGED, Status.OK) and min_edge < 1e-4 * ctx.L_ref:
+        k = int(np.argmin(lengths))
+        a, b = (int(x) for x in mesh.topology.edges.verts[k])
+        hint = ("; T1 transitions are off (t1=False)" if not opts.t1 else
+                "; no T1 is possible there (not two trivalent vertices between four cells)")
+        status = Status.SINGULAR
+        message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
+                   f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
+                   f"there and H grows like 1/length{hint}")
+    if status == Status.COLLAPSED:
+        ids = state.cell_ids[coll]
+        message = (f"{len(coll)} cell(s) collapsed to zero area (ids "
+                   f"{', '.join(str(int(c)) for c in ids[:10])}{', ...' if len(ids) > 10 else ''}"
+                   f"{'' if opts.t2 else '; T2 transitions are off'})")
+    notes = []
+    if status == Status.OK and ctx.escapes:
+        notes.append(f"left {len(ctx.escapes)} saddle(s) along negative modes (lowest "
+                     f"eigenvalue {min(e['eigenvalue'] for e in ctx.escapes):.3g}, energy "
+                     f"{ctx.escapes[0]['energy_before']:.6g} -> {ev.energy:.6g})")
+    elif status == Status.OK and ctx.n_neg_start:
+        notes.append(f"left an unstable start (its Hessian had {ctx.n_neg_start} negative "
+                     f"mode(s): a saddle region) along its negative modes; energy "
+                     f"{ctx.history[0][1]:.6g} -> {ev.energy:.6g}, final state stable")
+    if ctx.tlog.n_t2:
+        cells = [r["cell"] for r in ctx.tlog.t2]
+        notes.append(f"{len(cells)} collapsing triangle(s) removed by T2 (cells "
+                     f"{', '.join(map(str, cells[:10]))}{', ...' if len(cells) > 10 else ''})")
+    if notes:
+        message = "; ".join(([message] if message else []) + notes)
+    ctx.record("done", state, ev.energy, maxf, smax, final=True)
+    if stab is None or stab.mesh is not mesh:
+        stab = None
+        ctx.fz.close()
+    ctx.timings["total"] = time.perf_counter() - ctx.t_start
+    counters = dict(ctx.counters, factorizations=ctx.fz.n_factorizations,
+                    analyses=ctx.fz.n_analyses, fire_steps=ctx.n_fire,
+                    newton_iterations=ctx.n_newton)
+    return RelaxResult(
+        mesh=mesh, model=state.model, energy=float(ev.energy), max_force=maxf,
+        stress=None if stress is None else np.asarray(stress, dtype=float), status=status,
+        message=message, n_iter=ctx.n_newton, n_fire=ctx.n_fire, escapes=ctx.escapes,
+        n_negative_modes=None if stab is None else stab.n_negative,
+        n_negative_start=ctx.n_neg_start, n_t1=ctx.tlog.n_t1, n_t2=ctx.tlog.n_t2,
+        t1_events=ctx.tlog.t1, t2_events=ctx.tlog.t2,
+        t2_cells=np.asarray([r["cell"] for r in ctx.tlog.t2], dtype=np.int64),
+        cell_ids=state.cell_ids, collapsed_cells=state.cell_ids[coll], min_edge=min_edge,
+        force_tol=ctx.ftol, stress_tol=ctx.stol, history=ctx.history, timings=ctx.timings,
+        counters=counters, linear=stab, solver=ctx.fz.backend,
+    )

@@ -1,0 +1,174 @@
+r"""The Newton phase: damped Newton at a fixed topology, vertices and box together.
+
+Each iteration assembles the Hessian once and factorizes the damped vertex Hessian H + μ h̄ I
+(no DOF pinned: the damping keeps the translations regular and the gradient has no
+translation component) — the pattern never changes within a topology and is the one of the
+final stability check, so the factorization's symbolic analysis is reused throughout — and
+solves the box by its Schur complement (:mod:`~polymech.relaxation.state`).
+μ is the Levenberg–Marquardt damping of the Jacobi-scaled system: raised until the damped
+augmented matrix is positive definite (inertia of the factorization and of the box Schur
+complement), so every step is a descent step even where H is indefinite or singular. Trial
+steps are accepted on the ratio of actual to predicted energy decrease, the actual one
+computed per element without cancellation, so the ratio stays meaningful down to forces of
+1e-12; steps that invert a cell are rejected. Once the tolerances are met a few polishing
+steps take the state to rounding level (moduli at a residual stress σ are off by O(σ)).
+
+The phase ends with an :class:`Outcome`: ``converged`` (hand over to the stability check),
+``topology`` (a T1 or T2 is due: the driver applies the batch and comes back), ``collapsed``,
+``stalled`` (no acceptable step: the driver falls back to FIRE) or ``budget``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import linalg
+from ..tolerances import NEWTON_ACCEPT, NEWTON_MU0
+from . import topology
+from .escape import line_search, lowest_vertex_mode
+from .state import Step
+
+
+@dataclass
+class Outcome:
+    """How a phase ended: ``kind``, the state reached, and the last evaluation there."""
+
+    kind: str
+    state: object
+    evaluation: object = None
+    cells: np.ndarray | None = None
+
+
+def newton(state, ctx) -> Outcome:
+    """Run damped Newton on ``state`` until converged, a topology change is due, collapse,
+    a stall or the iteration budget (``ctx.opts.max_iter`` Newton iterations in all)."""
+    opts = ctx.opts
+    mu, nu = NEWTON_MU0, 2.0
+    polish_left, last_metric, last_step = opts.polish_steps, None, np.inf
+    indefinite_streak = 0
+    step_tol = opts.step_tol * ctx.L_ref
+    dpos_cache = {}
+    while True:
+        if ctx.n_newton >= opts.max_iter:
+            return Outcome("budget", state)
+        ev = ctx.evaluate(state, 2)
+        maxf, smax, _ = ctx.metrics(state, ev)
+        ctx.record("newton", state, ev.energy, maxf, smax)
+        coll = ctx.collapsed(state)
+        if len(coll) or ((opts.t1 or opts.t2) and topology.pending(state, opts)):
+            return Outcome("topology" if not len(coll) else "collapsed", state, ev, coll)
+        metric = max(maxf, smax)
+        met = maxf <= ctx.ftol and smax <= ctx.stol and last_step <= step_tol
+        polishing = False
+        if met:
+            if (polish_left > 0 and metric > 1e-15
+                    and (last_metric is None or metric < 0.1 * last_metric)):
+                polish_left -= 1
+                polishing = True
+            last_metric = metric
+        if met and not polishing:
+            return Outcome("converged", state, ev)
+        # ------------------------------------------ negative-curvature step (Newton creeps)
+        if (opts.escape_saddles and indefinite_streak >= 4
+                and ctx.n_curvature_steps < opts.max_curvature_steps):
+            t0 = time.perf_counter()
+            indefinite_streak = 0
+            lm = lowest_vertex_mode(state, ev, ctx.fz, opts.zero_tol)
+            found = None if lm is None or lm[0] >= 0 else line_search(state, lm[1], ctx.L_ref)
+            ctx.timings["eigen"] += time.perf_counter() - t0
+            if found is not None:
+                ctx.n_curvature_steps += 1
+                state = state.moved(state.apply(found[1]))
+                mu, nu, last_step = NEWTON_MU0, 2.0, np.inf
+                ctx.n_newton += 1
+                continue
+        # ------------------------------------------------------------ damped Newton step
+        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu, dpos_cache)
+        ctx.n_newton += 1
+        indefinite_streak = indefinite_streak + 1 if raised else 0
+        if step is None:
+            if polishing:  # rounding level reached: go on to the stability check
+                polish_left = 0
+                continue
+            return Outcome("stalled", state, ev)
+        state = state.moved(step[0])
+        last_step = step[1]
+
+
+def _damped_step(state, ev, ctx, mu, nu, dpos_cache):
+    """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
+    (None, mu, nu, raised) when no trial was acceptable."""
+    opts = ctx.opts
+    H = ev.hessian
+    h_bar = linalg.diag_scale(H)
+    key = id(H.indices)
+    if key not in dpos_cache:
+        dpos_cache.clear()
+        dpos_cache[key] = linalg.diagonal_positions(H)
+    dpos = dpos_cache[key]
+    g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
+    md = state.modes
+    nb = len(md)
+    B = np.empty((H.shape[0], 1 + nb))
+    B[:, 0] = g.ravel()
+    if nb:
+        B[:, 1:] = ev.xi[:, md]
+        D = ev.d2E_de2[np.ix_(md, md)]
+        d_bar = max(float(np.abs(np.diag(D)).mean()), 1e-300)
+        Xi_b = B[:, 1:]
+    raised = False
+    for attempt in range(60):
+        t0 = time.perf_counter()
+        try:
+            F = ctx.fz.factorize(linalg.add_diagonal(H, mu * h_bar, dpos))
+        except np.linalg.LinAlgError:
+            F = None
+        ctx.timings["factorization"] += time.perf_counter() - t0
+        if ctx.n_newton == 0 and attempt == 0 and F is not None and F.inertia is not None:
+            ctx.n_neg_start = F.inertia[1]  # below −μ0 h̄: the start is unstable (a saddle)
+        if F is None or (F.inertia is not None and F.inertia[1] > 0):
+            mu *= 8.0
+            raised = True
+            continue
+        t0 = time.perf_counter()
+        PQ = F.solve(B)
+        ctx.timings["solve"] += time.perf_counter() - t0
+        p = PQ[:, 0]
+        if nb:
+            Q = PQ[:, 1:]
+            S = D + mu * d_bar * np.eye(nb) - Xi_b.T @ Q
+            S = 0.5 * (S + S.T)
+            if np.linalg.eigvalsh(S)[0] <= 0:
+                mu *= 8.0
+                raised = True
+                continue
+            de_m = -np.linalg.solve(S, ge - Xi_b.T @ p)
+            du = -(p + Q @ de_m)
+        else:
+            de_m = np.zeros(0)
+            du = -p
+        step = Step(du.reshape(-1, 2), state.box_step(de_m))
+        pred = -state.quadratic(ev, step)
+        if not (pred > 0) or not np.isfinite(pred):
+            mu *= 4.0
+            continue
+        t0 = time.perf_counter()
+        dY = state.dcorners(step)
+        Y = state.corners()
+        if (state.mesh.cell_areas(Y + dY) <= 0).any():
+            ctx.timings["line_search"] += time.perf_counter() - t0
+            mu *= 4.0
+            nu = 2.0
+            continue
+        actual = -state.assembler.energy_change(Y, dY)
+        ctx.timings["line_search"] += time.perf_counter() - t0
+        rho = actual / pred
+        if rho > NEWTON_ACCEPT:
+            mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-12)
+            return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
+        mu *= nu
+        nu *= 2.0
+    return None, mu, nu, raised

@@ -1,0 +1,108 @@
+"""Topology changes during a relaxation: T2 removal of collapsing triangles, then T1 swaps of
+short edges, batched (every candidate of one check at once) and rebound to the model.
+
+A quadruple of cells swapped back and forth gets a longer new edge each time (× 2, the
+hysteresis), so that a swap cannot ping-pong forever.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from ..mesh import changes
+from .state import State
+
+log = logging.getLogger(__name__)
+
+
+class TopologyLog:
+    """Every change of one relaxation, and the hysteresis counts of the T1 quadruples."""
+
+    def __init__(self):
+        self.t1 = []
+        self.t2 = []
+        self.swap_count = {}
+
+    @property
+    def n_t1(self):
+        return len(self.t1)
+
+    @property
+    def n_t2(self):
+        return len(self.t2)
+
+
+def t1_threshold(mesh, opts) -> float:
+    """Absolute T1 threshold: ``opts.t1_threshold`` × the current mean edge length (a
+    uniformly shrinking or growing tissue triggers nothing)."""
+    return opts.t1_threshold * float(np.mean(mesh.edge_lengths()))
+
+
+def pending(state, opts) -> bool:
+    """Is there a T1 or T2 to do at this state?"""
+    mesh = state.mesh
+    if opts.t2 and len(_t2_cands(mesh, opts)):
+        return True
+    if opts.t1:
+        return len(changes.t1_candidates(mesh, t1_threshold(mesh, opts))) > 0
+    return False
+
+
+def _t2_cands(mesh, opts):
+    a = float(np.mean(np.abs(mesh.cell_areas())))
+    thr = t1_threshold(mesh, opts) if opts.t1 else 0.0
+    return changes.t2_candidates(mesh, opts.t2_area * a, edge_threshold=thr,
+                                 edge_area=0.1 * a)
+
+
+def apply(state: State, opts, tlog: TopologyLog, timings) -> State | None:
+    """Apply every pending T2, then every pending T1 (a batch); a new :class:`State` with the
+    model rebound, or None when nothing changed."""
+    t0 = time.perf_counter()
+    mesh, model, cell_ids = state.mesh, state.model, state.cell_ids
+    changed = False
+    if opts.t2:
+        cand = _t2_cands(mesh, opts)
+        if len(cand):
+            new_mesh, recs, cmap = changes.t2(mesh, cand)
+            if recs:
+                for r in recs:
+                    r["cell"] = int(cell_ids[r["cell"]])
+                tlog.t2.extend(recs)
+                model = model.rebind(new_mesh, cell_map=cmap)
+                cell_ids = cell_ids[cmap >= 0]
+                mesh = new_mesh
+                changed = True
+                log.info("%d T2 transition(s) (total %d)", len(recs), tlog.n_t2)
+    if opts.t1:
+        thr = t1_threshold(mesh, opts)
+        cand = changes.t1_candidates(mesh, thr)
+        if len(cand):
+            topo = mesh.topology
+            lens = np.empty(len(cand))
+            for q, i in enumerate(cand):
+                key = frozenset(int(cell_ids[c]) for c in changes.swap_cells(topo, i))
+                k = tlog.swap_count.get(key, 0)
+                lens[q] = min(opts.t1_new_length * thr * 2.0 ** k, 0.5 * thr / opts.t1_threshold)
+            e_old = model.energy(mesh)
+            new_mesh, recs = changes.t1(mesh, cand, lens)
+            if recs:
+                for r in recs:
+                    key = frozenset(int(cell_ids[c]) for c in r["cells"])
+                    tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
+                    r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
+                model = model.rebind(new_mesh)
+                dE = model.energy(new_mesh) - e_old
+                for r in recs:
+                    r["energy_change"] = dE / len(recs)
+                tlog.t1.extend(recs)
+                mesh = new_mesh
+                changed = True
+                log.info("%d T1 transition(s) (total %d)", len(recs), tlog.n_t1)
+    timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
+    if not changed:
+        return None
+    return State(model, mesh, state.box, cell_ids)

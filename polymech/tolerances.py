@@ -1,0 +1,64 @@
+"""Every numerical default of polymech, named once.
+
+Functions take these as keyword defaults; the CLI, scenes and docs read them from here. Units:
+forces and stresses in model units (K A0^{3/2} per length, K A0 per area); eigenvalue
+tolerances are relative to the scale named in each entry.
+"""
+
+from __future__ import annotations
+
+# ---------------------------------------------------------------- convergence of a ground state
+#: largest vertex force |∂E/∂x_v| accepted as force balance
+FORCE_TOL = 1e-10
+#: largest |σ| component (of the relaxed box modes) accepted as stress-free
+STRESS_TOL = 1e-10
+#: Newton also needs its last step below this × the mean edge length (near a singular point of
+#: the ground-state manifold the force is small long before the state has converged)
+STEP_TOL = 1e-9
+#: a state handed to the moduli is force balanced if its max force is below this (or 100 × the
+#: relaxation's own tolerance, when that was raised to the rounding floor)
+MODULI_FORCE_TOL = 1e-8
+
+# ---------------------------------------------------------------- eigenvalues and zero modes
+#: eigenvalues below ZERO_TOL × the eigenvalue scale (mean |diag H|, or the affine stiffness per
+#: vertex where H vanishes) count as zero modes
+ZERO_TOL = 1e-8
+#: flag ``singular`` when ‖Π_null Ξ‖ / ‖Ξ‖ exceeds this
+SINGULAR_TOL = 1e-6
+#: relative residual of the refined Schur solves
+SOLVE_RTOL = 1e-13
+#: relative tolerance of the Krylov (MINRES / CG) path
+ITERATIVE_RTOL = 1e-10
+#: a one-sided finite-strain response differing by more than this (of the stiffness scale)
+#: between +ε and −ε is non-analytic (a kink)
+ANALYTIC_TOL = 1e-2
+
+# ---------------------------------------------------------------- topology changes
+#: swap (T1) edges shorter than this × the current mean edge length
+T1_THRESHOLD = 0.02
+#: the new edge of a T1, in units of the threshold length
+T1_NEW_LENGTH = 1.5
+#: a cell whose area falls below this × the mean cell area is collapsing: a triangle is then
+#: removed by a T2 transition (when T2 is on), any other cell is reported ``collapsed``
+COLLAPSE_AREA = 1e-6
+#: a triangle whose area falls below this × the mean cell area (or whose edges all fall below
+#: the T1 threshold) is removed by a T2 transition when T2 is on
+T2_AREA = 1e-3
+
+# ---------------------------------------------------------------- relaxation strategy
+#: Newton: initial Levenberg–Marquardt damping of the Jacobi-scaled system
+NEWTON_MU0 = 1e-3
+#: Newton: a trial step is accepted when actual / predicted energy decrease exceeds this
+NEWTON_ACCEPT = 1e-4
+#: hand over from the first-order (FIRE) phase to Newton when the max force is below this ×
+#: the force scale of the start and no T1 happened in the last ``FIRE_QUIET`` iterations
+FIRE_HANDOVER = 1e-2
+FIRE_QUIET = 50
+
+# ---------------------------------------------------------------- finite strain
+#: the seed's strain amplitude
+STRAIN_EPS = 1e-3
+#: amplitude of the ±ε cross-check of floppy states
+CHECK_EPS = 1e-4
+#: floppy states up to this many vertices get the ±ε check automatically
+AUTO_CHECK_VERTICES = 20000
