@@ -19,8 +19,11 @@ and :math:`\mathbf X_k` the current unwrapped corner, so with the local derivati
 :math:`\mathbf X` is centred per element before use.
 
 The sparsity pattern is computed once per topology: every local entry knows its slot in the CSR
-data array, and each evaluation refills ``data`` with one ``bincount`` per block. Blocks are
-processed in chunks so memory stays bounded on large meshes.
+data array (cached with the DOF map per block), and each evaluation refills ``data`` with one
+``bincount`` per block. The local derivatives come from the terms through a
+:class:`~polymech.energy.base.Local` accumulator over a :class:`~polymech.geometry.Block`
+(geometry shared by the terms). Blocks are processed in chunks so memory stays bounded on
+large meshes.
 """
 
 from __future__ import annotations
@@ -31,26 +34,53 @@ import numpy as np
 import scipy.sparse as sp
 
 from .box import strain_displacements
+from .energy.base import Local
 from .errors import ParameterError
-from .geometry import centred
+from .geometry import Block, centred
 
 CHUNK = 20000  # elements per chunk
+#: local Hessian entries scattered by one bincount (a group of chunks): one pass over the
+#: CSR data per group instead of one per side-count bucket
+GROUP_ENTRIES = 2 * 10**7
+#: cache the CSR slots of the local Hessian entries when the mesh has at most this many
+#: (else they are recomputed per evaluation: memory against time on very large meshes)
+SLOT_CACHE_LIMIT = 4 * 10**7
 
 
 @dataclass
 class ElementSet:
-    """One dense block family: cells of one side count, or all edges."""
+    """One dense block family: cells of one side count, or all edges.
+
+    Attributes
+    ----------
+    support : {"cells", "edges"}
+    ids : ndarray (n,)
+        Cell or edge ids.
+    pos : ndarray (n, m)
+        CSR corner positions.
+    verts : ndarray (n, m)
+        Vertex ids.
+    terms : tuple
+        The terms of this support.
+    pairs : ndarray (n, m, m) or None
+        CSR data slot of each local vertex-pair block (set with the pattern).
+    """
 
     support: str
-    ids: np.ndarray  # (n,) cell or edge ids
-    pos: np.ndarray  # (n, m) CSR corner positions
-    verts: np.ndarray  # (n, m) vertex ids
+    ids: np.ndarray
+    pos: np.ndarray
+    verts: np.ndarray
     terms: tuple
-    slots: np.ndarray | None = None  # (n, m, m) CSR data slot of each vertex-pair block
+    pairs: np.ndarray | None = None
 
     @property
     def m(self) -> int:
         return self.pos.shape[1]
+
+    def chunks(self):
+        """(lo, hi) row ranges of at most CHUNK elements."""
+        n = len(self.ids)
+        return [(lo, min(lo + CHUNK, n)) for lo in range(0, n, CHUNK)] or []
 
 
 @dataclass
@@ -85,11 +115,19 @@ class Assembler:
     ----------
     topology : polymech.mesh.Topology
     terms : sequence of bound :class:`polymech.energy.EnergyTerm`
+
+    Attributes
+    ----------
+    counts : dict
+        Evaluations by order (``energy``, ``gradient``, ``hessian``): what a scene asked of
+        the model (read by the tests of "nothing else is assembled").
     """
 
     def __init__(self, topology, terms):
         self.topology = topology
         self.terms = tuple(terms)
+        if not self.terms:
+            raise ParameterError("a model needs at least one energy term")
         self.n_dof = 2 * topology.n_vertices
         sets = []
         cell_terms = tuple(t for t in self.terms if t.support == "cells")
@@ -102,19 +140,24 @@ class Assembler:
             sets.append(ElementSet("edges", np.arange(e.n), e.pos, e.verts, edge_terms))
         self.sets = sets
         self._pattern = None
+        self._cache = {}
+        self.counts = {"energy": 0, "gradient": 0, "hessian": 0}
 
     # ------------------------------------------------------------------ pattern
-    @staticmethod
-    def _dofs(verts):
-        return (2 * verts[..., None] + np.arange(2)).astype(np.int64)  # (n, m, 2)
+    def _dofs(self, si, s, lo, hi):
+        """Flattened DOF ids (n·m·2,) of the corners of rows lo:hi of set ``si`` (cached)."""
+        key = ("dofs", si, lo)
+        d = self._cache.get(key)
+        if d is None:
+            d = (2 * s.verts[lo:hi, :, None] + np.arange(2)).astype(np.int64).ravel()
+            self._cache[key] = d
+        return d
 
     def _build_pattern(self):
         """CSR pattern from the unique coupled vertex pairs (a, b); every pair owns the 2×2
         block of entries (2a+α, 2b+β). Row 2a+α holds, for each neighbour b of a in
         ascending order, columns 2b and 2b+1, so the data slot of a local entry is
         ``base[a, b] + α · 2 deg(a) + β`` with ``base = 4 cumdeg(a) + 2 rank(b | a)``."""
-        if not self.sets:
-            raise ParameterError("a model needs at least one energy term")
         V = self.topology.n_vertices
         keys = []
         for s in self.sets:
@@ -133,9 +176,8 @@ class Assembler:
         dtype = np.int32 if nnz < 2**31 - 1 else np.int64
         for s, k in zip(self.sets, keys):
             pos = np.searchsorted(uniq, k)
-            s.slots = base_pair[pos].astype(dtype).reshape(len(s.ids), s.m, s.m)
+            s.pairs = base_pair[pos].astype(dtype).reshape(len(s.ids), s.m, s.m)
         self._deg2 = (2 * deg).astype(dtype)
-        # CSR arrays
         rows_deg = np.repeat(2 * deg, 2)  # entries per dof row
         indptr = np.zeros(2 * V + 1, dtype=dtype)
         np.cumsum(rows_deg, out=indptr[1:])
@@ -148,53 +190,79 @@ class Assembler:
             cols[off + 1] = c0 + 1
         self._pattern = (indptr, cols, nnz)
 
-    def _slots(self, s, lo, hi):
-        """Data slots of the local Hessian entries of elements lo:hi, flattened in the
-        (n, m, 2, m, 2) order of the local blocks."""
-        base = s.slots[lo:hi][:, :, None, :, None]
+    def _chunk_slots(self, s, lo, hi):
+        """Data slots of the local Hessian entries of rows lo:hi of ``s``, flattened in the
+        (n, m, 2, m, 2) order of the local blocks (int64)."""
+        base = s.pairs[lo:hi][:, :, None, :, None].astype(np.int64)
         d2 = self._deg2[s.verts[lo:hi]][:, :, None, None, None]
-        alpha = np.arange(2, dtype=base.dtype)[:, None, None]
-        beta = np.arange(2, dtype=base.dtype)
-        return (base + alpha * d2 + beta).ravel()  # (n, m, 2, m, 2) like the local blocks
+        alpha = np.arange(2)[:, None, None]
+        beta = np.arange(2)
+        return (base + alpha * d2 + beta).ravel()
+
+    def _groups(self):
+        """Chunks grouped so that each group's local Hessian entries (at most GROUP_ENTRIES)
+        are scattered by one bincount: list of (entries, [(set index, lo, hi, offset), ...])."""
+        g = self._cache.get("groups")
+        if g is None:
+            g, cur, size = [], [], 0
+            for si, s in enumerate(self.sets):
+                for lo, hi in s.chunks():
+                    n = (hi - lo) * (2 * s.m) ** 2
+                    if cur and size + n > GROUP_ENTRIES:
+                        g.append((size, cur))
+                        cur, size = [], 0
+                    cur.append((si, lo, hi, size))
+                    size += n
+            if cur:
+                g.append((size, cur))
+            self._cache["groups"] = g
+        return g
+
+    def _group_slots(self, gi, group):
+        key = ("gslots", gi)
+        out = self._cache.get(key)
+        if out is None:
+            size, members = group
+            out = np.empty(size, dtype=np.int64)
+            for si, lo, hi, off in members:
+                s = self.sets[si]
+                out[off:off + (hi - lo) * (2 * s.m) ** 2] = self._chunk_slots(s, lo, hi)
+            total = sum(gr[0] for gr in self._groups())
+            if total <= SLOT_CACHE_LIMIT:
+                self._cache[key] = out
+        return out
 
     @property
     def nnz(self) -> int:
+        """Stored entries of the Hessian (pattern built on first use)."""
         if self._pattern is None:
             self._build_pattern()
         return self._pattern[2]
 
     # ------------------------------------------------------------------ evaluation
     @staticmethod
-    def _local(s, Y, ids, order):
-        out = None
+    def _local(s, Y, ids, order) -> Local:
+        out = Local(len(ids), s.m, order)
+        block = Block(Y, ids)
         for t in s.terms:
-            loc = t.local(Y, ids, order)
-            if out is None:
-                out = loc
-            else:
-                out.energy = out.energy + loc.energy
-                if order >= 1:
-                    out.gradient = out.gradient + loc.gradient
-                if order >= 2:
-                    out.hessian = out.hessian + loc.hessian
+            t.local(block, out, order)
         return out
 
     def energy(self, corners) -> float:
         """Total energy for unwrapped corner positions ``corners`` (nnz, 2)."""
+        self.counts["energy"] += 1
         e = 0.0
         for s in self.sets:
-            for lo in range(0, len(s.ids), CHUNK):
-                hi = min(lo + CHUNK, len(s.ids))
-                Y = corners[s.pos[lo:hi]]
-                e += float(self._local(s, Y, s.ids[lo:hi], 0).energy.sum())
+            for lo, hi in s.chunks():
+                e += float(self._local(s, corners[s.pos[lo:hi]], s.ids[lo:hi], 0).energy.sum())
         return e
 
     def energy_change(self, corners, dcorners) -> float:
         """E(corners + dcorners) − E(corners), accurate to rounding of the *change*."""
+        self.counts["energy"] += 1
         d = 0.0
         for s in self.sets:
-            for lo in range(0, len(s.ids), CHUNK):
-                hi = min(lo + CHUNK, len(s.ids))
+            for lo, hi in s.chunks():
                 Y = corners[s.pos[lo:hi]]
                 dY = dcorners[s.pos[lo:hi]]
                 dY = dY - dY.mean(axis=1, keepdims=True)
@@ -202,31 +270,56 @@ class Assembler:
                     d += float(t.change(Y, dY, s.ids[lo:hi]).sum())
         return d
 
-    def element_energies(self, corners):
-        """Per-element energies: dict support → (n_cells,) or (n_edges,) arrays."""
+    def element_energies(self, corners, cells=None):
+        """Per-element energies: dict support → (n_cells,) or (n_edges,) arrays (zeros outside
+        ``cells`` and their edges when a subset of cell ids is given)."""
+        topo = self.topology
+        sel = None
+        if cells is not None:
+            sel = np.zeros(topo.n_cells, dtype=bool)
+            sel[np.asarray(cells, dtype=np.int64)] = True
         out = {}
         for s in self.sets:
-            n = self.topology.n_cells if s.support == "cells" else self.topology.edges.n
+            n = topo.n_cells if s.support == "cells" else topo.edges.n
             arr = out.setdefault(s.support, np.zeros(n))
-            for lo in range(0, len(s.ids), CHUNK):
-                hi = min(lo + CHUNK, len(s.ids))
-                arr[s.ids[lo:hi]] += self._local(s, corners[s.pos[lo:hi]], s.ids[lo:hi], 0).energy
+            rows = np.arange(len(s.ids))
+            if sel is not None:
+                if s.support == "cells":
+                    rows = np.flatnonzero(sel[s.ids])
+                else:
+                    ec = topo.edges.cells[s.ids]
+                    rows = np.flatnonzero(sel[ec[:, 0]] | ((ec[:, 1] >= 0) & sel[ec[:, 1]]))
+            for lo in range(0, len(rows), CHUNK):
+                r = rows[lo:lo + CHUNK]
+                arr[s.ids[r]] += self._local(s, corners[s.pos[r]], s.ids[r], 0).energy
+        return out
+
+    def cell_energies(self, corners, cells=None) -> np.ndarray:
+        """Energy per cell, (C,): its cell terms plus half of each of its edges' terms."""
+        topo = self.topology
+        el = self.element_energies(corners, cells)
+        out = el.get("cells", np.zeros(topo.n_cells)).copy()
+        if "edges" in el:
+            ec = topo.edges.cells
+            half = 0.5 * el["edges"]
+            np.add.at(out, ec[:, 0], half)
+            inner = ec[:, 1] >= 0
+            np.add.at(out, ec[inner, 1], half[inner])
         return out
 
     def diagonal(self, corners, mixed=True):
         """The Hessian's diagonal (n_dof,) and ∂²E/∂e² (3, 3) (None unless ``mixed``) without
-        assembling the sparse matrix: the masses of the FIRE phase."""
+        assembling the sparse matrix: the masses of the FIRE phase, its affine box steps."""
         diag = np.zeros(self.n_dof)
         d2E = np.zeros((3, 3)) if mixed else None
-        for s in self.sets:
+        for si, s in enumerate(self.sets):
             m = s.m
-            for lo in range(0, len(s.ids), CHUNK):
-                hi = min(lo + CHUNK, len(s.ids))
+            for lo, hi in s.chunks():
                 Y = corners[s.pos[lo:hi]]
                 nb = hi - lo
                 h = self._local(s, Y, s.ids[lo:hi], 2).hessian.reshape(nb, 2 * m, 2 * m)
-                dofs = self._dofs(s.verts[lo:hi]).reshape(nb, 2 * m)
-                diag += np.bincount(dofs.ravel(), np.diagonal(h, axis1=1, axis2=2).ravel(),
+                diag += np.bincount(self._dofs(si, s, lo, hi),
+                                    np.diagonal(h, axis1=1, axis2=2).ravel(),
                                     minlength=self.n_dof)
                 if mixed:
                     dX = strain_displacements(centred(Y)).reshape(nb, 2 * m, 3)
@@ -242,10 +335,11 @@ class Assembler:
             Unwrapped corner positions (:meth:`PolygonMesh.corner_positions`).
         order : {1, 2}
         mixed : bool
-            Also compute Ξ and the strain derivatives (needs order 2 for Ξ and ∂²E/∂e²).
+            Also compute ∂E/∂e and (order 2) Ξ and ∂²E/∂e².
         reference : ndarray (nnz, 2), optional
             Corners X that the strain acts on (y = (I + e) X + u); default the current ones.
         """
+        self.counts["hessian" if order >= 2 else "gradient"] += 1
         if order >= 2 and self._pattern is None:
             self._build_pattern()
         n = self.n_dof
@@ -255,28 +349,32 @@ class Assembler:
         xi = np.zeros((n, 3)) if (mixed and order >= 2) else None
         dE = np.zeros(3) if mixed else None
         d2E = np.zeros((3, 3)) if (mixed and order >= 2) else None
-        for s in self.sets:
-            m = s.m
-            for lo in range(0, len(s.ids), CHUNK):
-                hi = min(lo + CHUNK, len(s.ids))
+        for gi, group in enumerate(self._groups()):
+            size, members = group
+            buf = np.empty(size) if order >= 2 else None
+            for si, lo, hi, off in members:
+                s = self.sets[si]
+                m = s.m
                 Y = corners[s.pos[lo:hi]]
                 loc = self._local(s, Y, s.ids[lo:hi], order)
                 energy += float(loc.energy.sum())
-                dofs = self._dofs(s.verts[lo:hi]).ravel()
+                dofs = self._dofs(si, s, lo, hi)
                 grad += np.bincount(dofs, loc.gradient.ravel(), minlength=n)
                 if order >= 2:
-                    data += np.bincount(self._slots(s, lo, hi), loc.hessian.ravel(),
-                                        minlength=len(data))
+                    h = loc.hessian
+                    buf[off:off + h.size] = h.ravel()
                 if mixed:
                     X = Y if reference is None else reference[s.pos[lo:hi]]
                     nb = hi - lo
                     dX = strain_displacements(centred(X)).reshape(nb, 2 * m, 3)
                     dE += loc.gradient.reshape(-1) @ dX.reshape(-1, 3)
                     if order >= 2:
-                        xl = np.matmul(loc.hessian.reshape(nb, 2 * m, 2 * m), dX)
+                        xl = np.matmul(h.reshape(nb, 2 * m, 2 * m), dX)
                         d2E += dX.reshape(-1, 3).T @ xl.reshape(-1, 3)
                         for k in range(3):
                             xi[:, k] += np.bincount(dofs, xl[..., k].ravel(), minlength=n)
+            if order >= 2:
+                data += np.bincount(self._group_slots(gi, group), buf, minlength=len(data))
         hess = None
         if order >= 2:
             indptr, cols, nnz = self._pattern

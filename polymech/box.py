@@ -47,5 +47,12 @@ def to_fractional(x, box):
 
 
 def strain_displacements(X):
-    """∂x/∂e_m = G_m X for points X (..., 2); returns (..., 2, 3)."""
-    return np.einsum("mab,...b->...am", STRAIN_MODES, X)
+    """∂x/∂e_m = G_m X for points X (..., 2); returns (..., 2, 3): columns (x, 0), (0, y),
+    (y/2, x/2)."""
+    out = np.zeros(X.shape + (3,))
+    x, y = X[..., 0], X[..., 1]
+    out[..., 0, 0] = x
+    out[..., 1, 1] = y
+    out[..., 0, 2] = 0.5 * y
+    out[..., 1, 2] = 0.5 * x
+    return out

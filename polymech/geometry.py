@@ -21,7 +21,12 @@ Perimeter, with :math:`\mathbf e_i=\mathbf r_{i+1}-\mathbf r_i`, :math:`L_i=|\ma
     \frac{\partial^2 L_i}{\partial \mathbf e_i^2}=\frac{I-\mathbf t_i\mathbf t_i^{\mathsf T}}{L_i}.
 
 Local Hessians are laid out as (n, k, 2, k, 2): ``h[c, i, a, j, b]`` = ∂²/∂r_i^a ∂r_j^b, so
-``h.reshape(n, 2k, 2k)`` is each element's Hessian as a matrix (batched BLAS applies).
+``h.reshape(n, 2k, 2k)`` is each element's Hessian as a matrix (batched BLAS applies). The
+second derivative of A is a constant matrix (:func:`area_hessian`), that of P a sum of side
+factors (ν ν ᵀ)/L (:func:`normals`); the accumulator :class:`polymech.energy.base.Local` turns
+them and the rank-one parts into dense blocks with one batched matrix product. A
+:class:`Block` holds the corners of one side-count bucket and computes the shared geometry
+(edges, lengths, tangents, normals, areas, gradients) once for every term.
 """
 
 from __future__ import annotations
@@ -57,70 +62,129 @@ def polygon_centroid(Y):
     """Area centroids of polygons ``Y`` (n, k, 2) → (n, 2)."""
     m = Y.mean(axis=-2, keepdims=True)
     Yc = Y - m
-    Yn = np.roll(Yc, -1, axis=-2)
+    Yn = nxt(Yc)
     w = _cross(Yc, Yn)
     A = 0.5 * w.sum(axis=-1)
     c = ((Yc + Yn) * w[..., None]).sum(axis=-2) / (6.0 * A[..., None])
     return c + m[..., 0, :]
 
 
+def nxt(Y):
+    """Corner i+1 of every polygon (cyclic), (n, k, 2)."""
+    return np.concatenate((Y[:, 1:], Y[:, :1]), axis=1)
+
+
+def prv(Y):
+    """Corner i−1 of every polygon (cyclic), (n, k, 2)."""
+    return np.concatenate((Y[:, -1:], Y[:, :-1]), axis=1)
+
+
 def polygon_area(Y):
     """Signed areas of polygons ``Y`` (n, k, 2) → (n,)."""
     Y = centred(Y)
-    return 0.5 * _cross(Y, np.roll(Y, -1, axis=-2)).sum(axis=-1)
+    return 0.5 * _cross(Y, nxt(Y)).sum(axis=-1)
 
 
 def polygon_area_gradient(Y):
-    """∂A/∂r_i, (n, k, 2)."""
-    d = np.roll(Y, -1, axis=-2) - np.roll(Y, 1, axis=-2)
+    """∂A/∂r_i = ½ R (r_{i+1} − r_{i−1}), (n, k, 2)."""
+    d = nxt(Y) - prv(Y)
     return 0.5 * np.stack([d[..., 1], -d[..., 0]], axis=-1)
 
 
 def edge_vectors(Y):
     """e_i = r_{i+1} − r_i, (n, k, 2)."""
-    return np.roll(Y, -1, axis=-2) - Y
+    return nxt(Y) - Y
 
 
 def polygon_perimeter(Y):
     """Perimeters, (n,)."""
-    return np.linalg.norm(edge_vectors(Y), axis=-1).sum(axis=-1)
+    e = edge_vectors(Y)
+    return np.hypot(e[..., 0], e[..., 1]).sum(axis=-1)
 
 
 def polygon_perimeter_gradient(t):
     """∂P/∂r_i = t_{i−1} − t_i from unit tangents ``t`` (n, k, 2)."""
-    return np.roll(t, 1, axis=-2) - t
+    return prv(t) - t
 
 
-def add_area_hessian(h, coef):
-    """h += coef · ∂²A (the constant ±½R blocks); ``h`` (n, k, 2, k, 2), ``coef`` (n,)."""
-    k = h.shape[1]
-    i = np.arange(k)
-    j = (i + 1) % k
-    blk = 0.5 * coef[None, :, None, None] * ROT  # (1, n, 2, 2), broadcast over the k sides
-    # h[:, i, :, j, :] has shape (k, n, 2, 2): advanced indices split by a slice come first
-    h[:, i, :, j, :] += blk
-    h[:, j, :, i, :] -= blk
+class Block:
+    """The corners of n polygons with k sides (or of n edges, k = 2) and the geometry every
+    term may need, each computed once on first use.
+
+    Attributes
+    ----------
+    Y : ndarray (n, k, 2)
+        Unwrapped corners, counter-clockwise.
+    ids : ndarray (n,)
+        Cell (or edge) ids of the rows.
+    Yc : centred corners; e, L, t : side vectors (n, k, 2), lengths (n, k), unit tangents;
+    nu : side normals (n, k, 2); A, gA : areas (n,) and ∂A/∂r (n, k, 2); P, gP : perimeters
+    (n,) and ∂P/∂r (n, k, 2).
+    """
+
+    def __init__(self, Y, ids):
+        self.Y, self.ids = Y, ids
+        self.n, self.k = Y.shape[0], Y.shape[1]
+
+    def __getattr__(self, name):  # lazily computed geometry (only called when missing)
+        if name == "Yc":
+            v = centred(self.Y)
+        elif name == "e":
+            v = nxt(self.Y) - self.Y
+        elif name == "L":
+            e = self.e
+            v = np.hypot(e[..., 0], e[..., 1])
+        elif name == "t":  # a zero-length side has no tangent: 0 (its subgradient's centre)
+            L = self.L
+            v = self.e / np.where(L > 0, L, 1.0)[..., None]
+        elif name == "inv_L":
+            L = self.L
+            v = np.where(L > 0, 1.0 / np.where(L > 0, L, 1.0), 0.0)
+        elif name == "A":
+            Yc = self.Yc
+            v = 0.5 * _cross(Yc, nxt(Yc)).sum(axis=-1)
+        elif name == "gA":
+            v = polygon_area_gradient(self.Y)
+        elif name == "P":
+            v = self.L.sum(axis=-1)
+        elif name == "gP":
+            v = polygon_perimeter_gradient(self.t)
+        elif name == "nu":
+            v = normals(self.t)
+        else:
+            raise AttributeError(name)
+        self.__dict__[name] = v
+        return v
 
 
-def add_perimeter_hessian(h, coef, t, L):
-    """h += coef · ∂²P; ``t`` (n, k, 2) unit tangents, ``L`` (n, k) lengths, ``coef`` (n,);
-    ``h`` (n, k, 2, k, 2)."""
-    k = h.shape[1]
-    i = np.arange(k)
-    j = (i + 1) % k
-    M = (np.eye(2) - t[..., :, None] * t[..., None, :]) / L[..., None, None]
-    M *= coef[:, None, None, None]
-    M = np.moveaxis(M, 1, 0)  # (k, n, 2, 2): the layout of h[:, i, :, j, :]
-    h[:, i, :, i, :] += M
-    h[:, j, :, j, :] += M
-    h[:, i, :, j, :] -= M
-    h[:, j, :, i, :] -= M
+def normals(t):
+    """Side normals ν = R t (unit, perpendicular to the tangents ``t`` (n, k, 2)):
+    I − t tᵀ = ν νᵀ, so a length's Hessian is the side factor (ν νᵀ)/L."""
+    return np.stack([t[..., 1], -t[..., 0]], axis=-1)
+
+
+_AREA_TEMPLATES = {}
+
+
+def area_hessian(k) -> np.ndarray:
+    """∂²A of a k-gon, (2k, 2k), constant: blocks (i, i+1) = ½R, (i+1, i) = −½R (cyclic)."""
+    J = _AREA_TEMPLATES.get(k)
+    if J is None:
+        J = np.zeros((k, 2, k, 2))
+        for i in range(k):
+            j = (i + 1) % k
+            J[i, :, j, :] += 0.5 * ROT
+            J[j, :, i, :] -= 0.5 * ROT
+        J = J.reshape(2 * k, 2 * k)
+        J.flags.writeable = False
+        _AREA_TEMPLATES[k] = J
+    return J
 
 
 def area_change(Y, dY):
     """A(Y + dY) − A(Y) without cancellation, (n,)."""
     Yc = centred(Y)
-    Yn, dYn = np.roll(Yc, -1, axis=-2), np.roll(dY, -1, axis=-2)
+    Yn, dYn = nxt(Yc), nxt(dY)
     return 0.5 * (_cross(Yc, dYn) + _cross(dY, Yn) + _cross(dY, dYn)).sum(axis=-1)
 
 

@@ -64,12 +64,27 @@ def test_collapsed_and_tiny_cells_are_flagged(extremes):
 
 def test_flags_only_where_the_physics_is_singular(extremes):
     """Away from p* (|p0 − p*| > 1e-3), the collapse region and r = 1e6, every point is
-    answered; the flags sit at the critical point, at collapse and at the extreme r."""
+    answered; the flags sit at the critical point, at collapse and at the extreme r.
+
+    One known exception: p0 = 6 at r = 1e3, whose untangled zero-energy states need boxes of
+    aspect ratio 3 – 6; the 4 × 4 lattice meets cells that would fold (self-intersect) on the
+    way, which the relaxation refuses, and it reports ``not_converged`` rather than the
+    tangled zero-energy state an unchecked minimizer lands in."""
     for (p0, r), res in extremes.items():
         m = mf.mean_field(p0, r)
         collapsed = m.regime == "collapsed" or (np.isfinite(m.a) and m.a < 1e-6)
+        if (p0, r) == (6.0, 1e3) and res.status == "not_converged":
+            continue
         if abs(p0 - PS) > 1.5e-3 and not collapsed and r <= 1e3:
             assert res.status == "ok", (p0, r, res.status, res.message)
+
+
+def test_no_answer_is_a_tangled_state(extremes):
+    from polymech.mesh.validate import self_intersections
+
+    for (p0, r), res in extremes.items():
+        if res.status == "ok":
+            assert not self_intersections(res.mesh, res.mesh.corner_positions()), (p0, r)
 
 
 def test_shear_vanishes_linearly_and_bulk_jumps_at_p_star():

@@ -55,7 +55,15 @@ def test_phi_ground_state_affine_shear(p0, phi, branch, r):
     assert model.energy(mesh) < 1e-25  # already a compatible ground state
     # fixed topology: the seed's formula is for this cell shape (a short l1 would be T1'd)
     res = pm.compute_moduli(model, mesh, relax_options=pm.RelaxOptions(t1=False))
-    assert res.status == "ok", res.message
+    if float(s["l1"]) < 1e-3 * float(s["l2"]):
+        # a side of length ~1e-4 of the others: compression slides the floppy modes to
+        # l1 = 0 (the edge cannot turn over at a fixed topology), so the ±ε check finds a
+        # one-sided bulk response; the moduli of the state itself are still the seed's
+        assert res.status in ("ok", "singular"), res.message
+        if res.status == "singular":
+            assert "non-analytic" in res.message and "K" in res.check["non_analytic"]
+    else:
+        assert res.status == "ok", res.message
     G_aff = float(mf.compatible_affine_shear(p0, r, phi, branch))
     l1, l2 = float(s["l1"]), float(s["l2"])
     np.testing.assert_allclose(G_aff, r * (l1 + 2 * l2 * (np.cos(phi) ** 2 - np.sin(phi) ** 2)) ** 2)

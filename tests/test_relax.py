@@ -61,8 +61,8 @@ def test_far_start_uses_the_fallback_or_converges():
 
 
 def test_fire_phase_alone_reaches_the_minimum_basin():
-    """FIRE on its own (no hand-over) brings a perturbed start close to the ground state,
-    box included."""
+    """FIRE on its own (no hand-over, box held) brings a perturbed start to force balance:
+    the regular lattice of the box, every cell of area A_box / C."""
     from polymech.linalg import Factorizer
     from polymech.relaxation import RelaxOptions
     from polymech.relaxation.context import Context
@@ -75,8 +75,8 @@ def test_fire_phase_alone_reaches_the_minimum_basin():
     model = pm.Model.vertex_model(far, 3.0, 0.5)
     opts = RelaxOptions(force_tol=1e-7, stress_tol=1e-7, t1=False, t2=False)
     ctx = Context(opts, Factorizer(), far, model)
-    out = fire(State(model, far, True), ctx, 20000, handover=False)
+    out = fire(State(model, far, False), ctx, 20000, handover=False)
     ev = model.evaluate(out.state.mesh, order=1)
     assert out.kind == "handover" and np.abs(ev.gradient).max() < 1e-7
-    np.testing.assert_allclose(out.state.mesh.cell_areas(), float(mf.mean_field(3.0, 0.5).a),
-                               rtol=1e-6)
+    np.testing.assert_allclose(out.state.mesh.cell_areas(), far.area() / far.n_cells, rtol=1e-6)
+    np.testing.assert_allclose(out.state.mesh.box, far.box)

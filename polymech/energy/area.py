@@ -1,15 +1,15 @@
 r"""Area elasticity :math:`E = \sum_c \tfrac{K_c}{2}(A_c - A_{0,c})^2`.
 
 Gradient :math:`K(A-A_0)\nabla A`; Hessian
-:math:`K\,\nabla A\,\nabla A^{\mathsf T} + K(A-A_0)\nabla^2 A` (the second part is the constant
-±½R band, see :mod:`polymech.geometry`).
+:math:`K\,\nabla A\,\nabla A^{\mathsf T} + K(A-A_0)\nabla^2 A` (a rank-one factor and the
+constant template ∂²A, see :mod:`polymech.geometry`).
 """
 
 from __future__ import annotations
 
 
 from .. import geometry as geo
-from .base import EnergyTerm, Local, per_element
+from .base import EnergyTerm, per_element
 
 
 class AreaElasticity(EnergyTerm):
@@ -37,20 +37,16 @@ class AreaElasticity(EnergyTerm):
     def parameters(self):
         return {"K": self.K, "A0": self.A0}
 
-    def local(self, Y, ids, order=2):
-        K, A0 = self.K[ids], self.A0[ids]
-        A = geo.polygon_area(Y)
-        dA = A - A0
-        out = Local(0.5 * K * dA * dA)
+    def local(self, block, out, order=2):
+        K, A0 = self.K[block.ids], self.A0[block.ids]
+        dA = block.A - A0
+        out.energy += 0.5 * K * dA * dA
         if order >= 1:
-            gA = geo.polygon_area_gradient(Y)
-            out.gradient = (K * dA)[:, None, None] * gA
+            gA = block.gA
+            out.gradient += (K * dA)[:, None, None] * gA
             if order >= 2:
-                h = K[:, None, None, None, None] * (
-                    gA[:, :, :, None, None] * gA[:, None, None, :, :])
-                geo.add_area_hessian(h, K * dA)
-                out.hessian = h
-        return out
+                out.add_rank1(K, gA)
+                out.add_template(K * dA, geo.area_hessian(block.k))
 
     def change(self, Y, dY, ids):
         K, A0 = self.K[ids], self.A0[ids]

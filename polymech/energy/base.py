@@ -1,36 +1,103 @@
 """The small protocol every energy term follows.
 
 A term acts on one *support*: ``"cells"`` (polygons, evaluated per side-count bucket on dense
-blocks ``Y`` (n, k, 2)) or ``"edges"`` (unique edges, blocks (n, 2, 2)). For a block it returns
+blocks ``Y`` (n, k, 2)) or ``"edges"`` (unique edges, blocks (n, 2, 2)). For a block it adds
 the per-element energy, gradient (n, m, 2) and Hessian (n, m, 2, m, 2) with respect to the m
-corner positions. Everything global — vertex gradient, sparse Hessian, the mixed derivative
+corner positions to a :class:`Local` accumulator — the Hessian preferably as rank-one factors
+and bands, which the accumulator turns into dense blocks once for all terms. Everything global — vertex gradient, sparse Hessian, the mixed derivative
 Ξ = ∂²E/∂u∂e, the affine stiffness and the stress — is assembled from these local blocks by
 :mod:`polymech.assembly`, so a term is a pure per-element kernel and nothing else.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from .. import geometry as geo
 from ..errors import ParameterError
 
 
-@dataclass
-class Local:
-    """Local derivatives of one term on one block of n elements with m corners.
+_INCIDENCE = {}
 
-    Attributes
+
+def _side_incidence(m):
+    """(m, m) matrix D[c, i] = +1 if corner c = i+1, −1 if c = i (side i of an m-gon)."""
+    D = _INCIDENCE.get(m)
+    if D is None:
+        D = np.roll(np.eye(m), 1, axis=0) - np.eye(m)
+        _INCIDENCE[m] = D
+    return D
+
+
+class Local:
+    """The energy, gradient and Hessian of one block of n elements with m corners, summed
+    over a model's terms.
+
+    Terms add to it (:meth:`EnergyTerm.local`): the energy (n,) and gradient (n, m, 2)
+    directly, and the Hessian as
+
+    * rank-one factors c ∇q ∇qᵀ (:meth:`add_rank1`; q a scalar of the element),
+    * side factors Σ_i c_i w_i w_iᵀ with w_i = ν_i on corner i+1, −ν_i on corner i
+      (:meth:`add_sides`; e.g. a length's second derivative (ν ν ᵀ)/L, ν ⟂ the side),
+    * constant templates c J (:meth:`add_template`; e.g. the area's ∂²A),
+    * dense blocks (:meth:`add_dense`) for anything else.
+
+    :attr:`hessian` assembles them once: all factors in one batched matrix product
+    W diag(c) Wᵀ, then the templates and dense parts.
+
+    Parameters
     ----------
-    energy : ndarray (n,)
-    gradient : ndarray (n, m, 2) or None
-    hessian : ndarray (n, m, 2, m, 2) or None
+    n, m : int
+    order : {0, 1, 2}
     """
 
-    energy: np.ndarray
-    gradient: np.ndarray | None = None
-    hessian: np.ndarray | None = None
+    def __init__(self, n, m, order):
+        self.n, self.m, self.order = n, m, order
+        self.energy = np.zeros(n)
+        self.gradient = np.zeros((n, m, 2)) if order >= 1 else None
+        self._cols, self._coefs, self._templates, self._dense = [], [], [], None
+        self._hessian = None
+
+    def add_rank1(self, coef, vec):
+        """Hessian += coef · vec vecᵀ; ``coef`` (n,), ``vec`` (n, m, 2)."""
+        self._cols.append(vec.reshape(self.n, 2 * self.m, 1))
+        self._coefs.append(np.asarray(coef, dtype=float).reshape(self.n, 1))
+
+    def add_sides(self, coef, normal):
+        """Hessian += Σ_i coef_i w_i w_iᵀ, w_i = normal_i at corner i+1 and −normal_i at
+        corner i (cyclic); ``coef`` (n, m), ``normal`` (n, m, 2)."""
+        n, m = self.n, self.m
+        W = _side_incidence(m)[None, :, None, :] * np.swapaxes(normal, 1, 2)[:, None, :, :]
+        self._cols.append(W.reshape(n, 2 * m, m))
+        self._coefs.append(np.asarray(coef, dtype=float).reshape(n, m))
+
+    def add_template(self, coef, J):
+        """Hessian += coef · J; ``coef`` (n,), ``J`` (2m, 2m) the same for every element."""
+        self._templates.append((coef, J))
+
+    def add_dense(self, h):
+        """Hessian += h, (n, m, 2, m, 2)."""
+        self._dense = h if self._dense is None else self._dense + h
+
+    @property
+    def hessian(self) -> np.ndarray:
+        """The summed local Hessians, (n, m, 2, m, 2)."""
+        if self._hessian is None:
+            n, m = self.n, self.m
+            if self._cols:
+                c = np.concatenate(self._coefs, axis=1)[:, None, :]  # (n, 1, r)
+                a = np.concatenate(self._cols, axis=2) * np.sqrt(np.abs(c))  # (n, 2m, r)
+                # (a·sign c) aᵀ: every product is ±(a_ir a_jr), so h is exactly symmetric
+                h = np.matmul(a * np.sign(c), np.swapaxes(a, 1, 2))
+            else:
+                h = np.zeros((n, 2 * m, 2 * m))
+            for coef, J in self._templates:
+                h += coef[:, None, None] * J
+            h = h.reshape(n, m, 2, m, 2)
+            if self._dense is not None:
+                h += self._dense
+            self._hessian = h
+        return self._hessian
 
 
 class EnergyTerm:
@@ -39,8 +106,10 @@ class EnergyTerm:
     support: str = "cells"
     name: str = "term"
 
-    def local(self, Y, ids, order=2) -> Local:  # pragma: no cover - interface
-        """Energy and derivatives on a block ``Y`` of elements ``ids`` up to ``order``."""
+    def local(self, block, out: Local, order=2):  # pragma: no cover - interface
+        """Add the energy and derivatives up to ``order`` of the elements of ``block``
+        (:class:`polymech.geometry.Block`: corners ``block.Y`` (n, m, 2), ids ``block.ids``)
+        to ``out``."""
         raise NotImplementedError
 
     def change(self, Y, dY, ids) -> np.ndarray:  # pragma: no cover - interface

@@ -2,16 +2,15 @@ r"""Perimeter elasticity :math:`E = \sum_c \tfrac{\Gamma_c}{2}(P_c - P_{0,c})^2`
 
 Gradient :math:`\Gamma(P-P_0)\nabla P`; Hessian
 :math:`\Gamma\,\nabla P\,\nabla P^{\mathsf T} + \Gamma(P-P_0)\nabla^2 P`, with
-:math:`\nabla^2 P` the sum over sides of :math:`(I-\mathbf t\mathbf t^{\mathsf T})/L` blocks.
+:math:`\nabla^2 P` the sum over sides of :math:`(I-\mathbf t\mathbf t^{\mathsf T})/L = \nu\nu^{\mathsf T}/L`
+(side factors of the accumulator).
 Not differentiable where a side has zero length; such states are flagged upstream.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
 from .. import geometry as geo
-from .base import EnergyTerm, Local, per_element
+from .base import EnergyTerm, per_element
 
 
 class PerimeterElasticity(EnergyTerm):
@@ -39,23 +38,16 @@ class PerimeterElasticity(EnergyTerm):
     def parameters(self):
         return {"Gamma": self.Gamma, "P0": self.P0}
 
-    def local(self, Y, ids, order=2):
-        G, P0 = self.Gamma[ids], self.P0[ids]
-        e = geo.edge_vectors(Y)
-        L = np.linalg.norm(e, axis=-1)
-        P = L.sum(axis=-1)
-        dP = P - P0
-        out = Local(0.5 * G * dP * dP)
+    def local(self, block, out, order=2):
+        G, P0 = self.Gamma[block.ids], self.P0[block.ids]
+        dP = block.P - P0
+        out.energy += 0.5 * G * dP * dP
         if order >= 1:
-            t = e / L[..., None]
-            gP = geo.polygon_perimeter_gradient(t)
-            out.gradient = (G * dP)[:, None, None] * gP
+            gP = block.gP
+            out.gradient += (G * dP)[:, None, None] * gP
             if order >= 2:
-                h = G[:, None, None, None, None] * (
-                    gP[:, :, :, None, None] * gP[:, None, None, :, :])
-                geo.add_perimeter_hessian(h, G * dP, t, L)
-                out.hessian = h
-        return out
+                out.add_rank1(G, gP)
+                out.add_sides((G * dP)[:, None] * block.inv_L, block.nu)
 
     def change(self, Y, dY, ids):
         G, P0 = self.Gamma[ids], self.P0[ids]

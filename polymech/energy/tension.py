@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import geometry as geo
-from .base import EnergyTerm, Local, per_element
+from .base import EnergyTerm, per_element
 
 
 class LineTension(EnergyTerm):
@@ -58,26 +58,17 @@ class LineTension(EnergyTerm):
         fill = float(lam[gone].mean()) if gone.any() else float(lam.mean())
         return LineTension(np.where(found, lam[first[pos]], fill))
 
-    def local(self, Y, ids, order=2):
-        lam = self.Lambda[ids]
-        e = Y[:, 1] - Y[:, 0]
-        L = np.linalg.norm(e, axis=-1)
-        out = Local(lam * L)
+    def local(self, block, out, order=2):
+        lam = self.Lambda[block.ids]
+        L, tt = block.L[:, 0], block.t[:, 0]  # side 0 runs end 0 → end 1
+        out.energy += lam * L
         if order >= 1:
-            t = e / L[:, None]
-            g = np.empty_like(Y)
-            g[:, 0] = -lam[:, None] * t
-            g[:, 1] = lam[:, None] * t
-            out.gradient = g
-            if order >= 2:
-                M = lam[:, None, None] * (np.eye(2) - t[:, :, None] * t[:, None, :]) / L[:, None, None]
-                h = np.empty((len(Y), 2, 2, 2, 2))  # (n, i, a, j, b)
-                h[:, 0, :, 0, :] = M
-                h[:, 1, :, 1, :] = M
-                h[:, 0, :, 1, :] = -M
-                h[:, 1, :, 0, :] = -M
-                out.hessian = h
-        return out
+            g = lam[:, None] * tt
+            out.gradient[:, 0] -= g
+            out.gradient[:, 1] += g
+            if order >= 2:  # (Λ/L) w wᵀ, w = (−ν, ν): one side factor
+                nu = block.nu[:, 0]
+                out.add_rank1(lam * block.inv_L[:, 0], np.stack([-nu, nu], axis=1))
 
     def change(self, Y, dY, ids):
         lam = self.Lambda[ids]

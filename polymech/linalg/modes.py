@@ -103,6 +103,12 @@ def count_modes(H, zero_tol=ZERO_TOL, backend="auto", need_zero=True, scale=None
     return ModeCount(n_neg, n_zero, tau, Fp, tau, nf, time.perf_counter() - t0)
 
 
+def start_vector(n) -> np.ndarray:
+    """ARPACK's start vector, fixed (a random one by default would make every run — the
+    saddle escapes of a relaxation among them — differ from the last)."""
+    return np.random.default_rng(12345).standard_normal(n)
+
+
 def null_filter(v, F, tau, k=4):
     """(τ (H + τI)⁻¹)^k v: ≈ the component of v on eigenvalues |λ| ≪ τ of H.
 
@@ -136,7 +142,8 @@ def lowest_eigenvalues(H, F: Factorization, tau, n_zero, k=3, k_filter=4, maxite
     try:
         if nz + k <= 60 and nz + k < n - 1:
             w = spla.eigsh(H, k=nz + k, sigma=-shift, which="LM", OPinv=F.operator(),
-                           return_eigenvectors=False, tol=1e-10, maxiter=maxiter)
+                           return_eigenvectors=False, tol=1e-10, maxiter=maxiter,
+                           v0=start_vector(n))
             w = np.sort(w)
             nonzero = w[np.abs(w) > tau]
             return w, float(nonzero.min()) if len(nonzero) else float("nan")
@@ -148,7 +155,7 @@ def lowest_eigenvalues(H, F: Factorization, tau, n_zero, k=3, k_filter=4, maxite
 
         T = spla.LinearOperator((n, n), matvec=op, dtype=float)
         theta = spla.eigsh(T, k=1, which="LA", return_eigenvectors=False, tol=1e-6,
-                           maxiter=maxiter)
+                           maxiter=maxiter, v0=start_vector(n))
         lam = 1.0 / float(theta[0]) - tau
         return np.array([lam]), lam
     except (spla.ArpackNoConvergence, spla.ArpackError, ValueError) as exc:
@@ -168,7 +175,7 @@ def lowest_mode(H, fz: Factorizer, shift0, maxiter=2000):
         shift *= 4.0
     try:
         w, V = spla.eigsh(H, k=1, sigma=-shift, which="LM", OPinv=F.operator(), tol=1e-8,
-                          maxiter=maxiter)
+                          maxiter=maxiter, v0=start_vector(H.shape[0]))
         return float(w[0]), V[:, 0]
     except spla.ArpackNoConvergence as exc:  # pragma: no cover - rare
         if len(exc.eigenvalues) == 0:

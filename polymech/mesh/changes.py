@@ -11,6 +11,10 @@ midpoint, of length ``new_length``::
        x  a  w                  x a'—b' w        (a' keeps id a, b' keeps id b)
           R                         R
 
+The new edge runs along the line from Q's centre to P's (perpendicular to the old edge in a
+regular tiling; in a disordered one that is the direction the four cells agree on, and a new
+edge put across it turns over at once).
+
 In corner lists: P (x a b y) → (x a' y); Q (u b a w) → (u b' w); R (w a x) → (w b' a' x);
 S (y b u) → (y a' b' u). Periodic images are carried through P's frame: a vertex's image in
 another cell is its image in P shifted by that cell's frame offset (read off a vertex the two
@@ -289,10 +293,17 @@ def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
     t = d / L if L > 0 else np.array([0.0, 1.0])
     perp = np.array([-t[1], t[0]])  # points into P (left of a → b)
     mid = 0.5 * (Ya + Yb)
-    Ya_new = mid + 0.5 * new_length * perp  # a' on P's side
-    Yb_new = mid - 0.5 * new_length * perp  # b' on Q's side
     # frame offsets of the other cells relative to P, read off shared vertices
     sQ = np.array(cQ[_find(cQ, a)][1]) - na_P
+    # the new edge separates R and S and joins P's side to Q's: it runs along the line from
+    # Q's centre to P's (perpendicular to the old edge in a regular tiling)
+    cPc = np.mean([verts[v] + np.array(im) @ box for v, im in cP], axis=0)
+    cQc = np.mean([verts[v] + np.array(im) @ box for v, im in cQ], axis=0) - sQ @ box
+    n = cPc - cQc
+    nn = float(np.hypot(*n))
+    n = n / nn if nn > 0 and n @ perp > 0.1 * nn else perp
+    Ya_new = mid + 0.5 * new_length * n  # a' on P's side
+    Yb_new = mid - 0.5 * new_length * n  # b' on Q's side
     sR = np.array(cR[_find(cR, a)][1]) - na_P
     sS = np.array(cS[_find(cS, b)][1]) - nb_P
     verts[a] = Ya_new - na_P @ box

@@ -61,6 +61,7 @@ class PolygonMesh:
     box: np.ndarray | None = None
     cell_data: Mapping[str, np.ndarray] = field(default_factory=dict)
     _topology: Topology | None = field(default=None, repr=False, compare=False)
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -78,6 +79,7 @@ class PolygonMesh:
         if self._topology is None:
             set_(self, "_topology", Topology(self.offsets, self.indices, self.images,
                                              len(self.vertices)))
+        set_(self, "_cache", {})  # derived geometry of this immutable state
 
     # ------------------------------------------------------------------ basic properties
     @property
@@ -123,10 +125,14 @@ class PolygonMesh:
 
     # ------------------------------------------------------------------ geometry
     def corner_positions(self) -> np.ndarray:
-        """Unwrapped corner positions, (nnz, 2)."""
-        y = self.vertices[self.indices]
-        if self.periodic:
-            y = y + self.images @ self.box
+        """Unwrapped corner positions, (nnz, 2) (read-only; computed once per mesh)."""
+        y = self._cache.get("corners")
+        if y is None:
+            y = self.vertices[self.indices]
+            if self.periodic:
+                y += self.topology.images_float @ self.box
+            y.flags.writeable = False
+            self._cache["corners"] = y
         return y
 
     def per_cell(self, kernel, corners=None) -> np.ndarray:
@@ -140,8 +146,14 @@ class PolygonMesh:
     def cell_areas(self, corners=None) -> np.ndarray:
         """Signed cell areas (positive for counter-clockwise), (C,); of the mesh, or of the
         same cells with the unwrapped corner positions ``corners`` (nnz, 2)."""
-        y = self.corner_positions() if corners is None else corners
-        return geo.csr_area(y, self.offsets, self.topology.next_corner)
+        if corners is None:
+            a = self._cache.get("areas")
+            if a is None:
+                a = geo.csr_area(self.corner_positions(), self.offsets, self.topology.next_corner)
+                a.flags.writeable = False
+                self._cache["areas"] = a
+            return a
+        return geo.csr_area(corners, self.offsets, self.topology.next_corner)
 
     def cell_perimeters(self) -> np.ndarray:
         """Cell perimeters, (C,)."""
@@ -162,11 +174,16 @@ class PolygonMesh:
         return out
 
     def edge_lengths(self) -> np.ndarray:
-        """Length of every unique edge, (E,)."""
-        y = self.corner_positions()
-        p = self.topology.edges.pos
-        d = y[p[:, 1]] - y[p[:, 0]]
-        return np.hypot(d[:, 0], d[:, 1])
+        """Length of every unique edge, (E,) (read-only; computed once per mesh)."""
+        L = self._cache.get("edge_lengths")
+        if L is None:
+            y = self.corner_positions()
+            p = self.topology.edges.pos
+            d = y[p[:, 1]] - y[p[:, 0]]
+            L = np.hypot(d[:, 0], d[:, 1])
+            L.flags.writeable = False
+            self._cache["edge_lengths"] = L
+        return L
 
     def area(self) -> float:
         """Reference area: |det box| for a periodic mesh, total cell area for a patch."""

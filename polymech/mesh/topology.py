@@ -104,6 +104,28 @@ class Topology:
         return nxt
 
     @cached_property
+    def images_float(self) -> np.ndarray:
+        """The corner images as floats, (nnz, 2) (for ``images @ box``)."""
+        return self.images.astype(np.float64)
+
+    @cached_property
+    def vertex_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR (starts (V,), edge ids sorted by vertex) of the edges at each vertex: per-vertex
+        reductions over edges with ``np.minimum.reduceat``."""
+        e = self.edges
+        v = e.verts.ravel()
+        order = np.argsort(v, kind="stable")
+        starts = np.searchsorted(v[order], np.arange(self.n_vertices))
+        return starts, order // 2
+
+    @cached_property
+    def prev_corner(self) -> np.ndarray:
+        """CSR position of the previous corner in the same cell, (nnz,)."""
+        prev = np.empty(len(self.indices), dtype=np.int64)
+        prev[self.next_corner] = np.arange(len(self.indices))
+        return prev
+
+    @cached_property
     def buckets(self) -> tuple[Bucket, ...]:
         """Cells grouped by side count (ascending k)."""
         out = []

@@ -164,8 +164,16 @@ def _orient(a, b, c):
                    - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0]))
 
 
-def _check_self_intersection(mesh, y):
-    """Non-adjacent sides of a cell must not cross (vectorized per bucket)."""
+def check_simple(mesh):
+    """Raise :class:`MeshError` naming the first self-intersecting cell of ``mesh``."""
+    _check_self_intersection(mesh, mesh.corner_positions())
+
+
+def self_intersections(mesh, y):
+    """(cell, side i, side j) of the first crossing of non-adjacent sides per bucket, for the
+    corner positions ``y`` (nnz, 2) of ``mesh``'s cells: a list, empty when every cell is a
+    simple polygon (vectorized per bucket)."""
+    out = []
     for b in mesh.topology.buckets:
         k = b.k
         if k < 4:
@@ -181,8 +189,16 @@ def _check_self_intersection(mesh, y):
                  & (_orient(q1, q2, p1) * _orient(q1, q2, p2) < 0))
         if cross.any():
             c, s = np.argwhere(cross)[0]
-            raise MeshError(f"cell {int(b.cells[c])} is self-intersecting (sides "
-                            f"{int(i[s])} and {int(j[s])} cross)")
+            out.append((int(b.cells[c]), int(i[s]), int(j[s])))
+    return out
+
+
+def _check_self_intersection(mesh, y):
+    """Non-adjacent sides of a cell must not cross."""
+    hits = self_intersections(mesh, y)
+    if hits:
+        c, i, j = min(hits)
+        raise MeshError(f"cell {c} is self-intersecting (sides {i} and {j} cross)")
 
 
 def _first_duplicate_row(key):

@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from .. import linalg
-from ..errors import ParameterError
+from ..errors import MeshError, ParameterError
+from ..mesh.validate import check_simple
 from ..status import Status
 from . import stability, topology
 from .context import Context
@@ -155,6 +156,15 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     return _finish(ctx, state, status, message, stab, last_ev, coll)
 
 
+def simple_polygons(mesh) -> str:
+    """'' when every cell is a simple polygon, else the problem (cell id)."""
+    try:
+        check_simple(mesh)
+    except MeshError as exc:
+        return str(exc)
+    return ""
+
+
 def _finish(ctx, state, status, message, stab, ev, coll) -> RelaxResult:
     opts = ctx.opts
     mesh = state.mesh
@@ -179,6 +189,10 @@ def _finish(ctx, state, status, message, stab, ev, coll) -> RelaxResult:
         message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
                    f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
                    f"there and H grows like 1/length{hint}")
+    if status in (Status.OK, Status.NOT_CONVERGED, Status.UNSTABLE):
+        tangle = simple_polygons(mesh)
+        if tangle:
+            status, message = Status.SINGULAR, f"the final state is tangled: {tangle}"
     if status == Status.COLLAPSED:
         ids = state.cell_ids[coll]
         message = (f"{len(coll)} cell(s) collapsed to zero area (ids "

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import linalg
+from ..mesh.validate import self_intersections
 from .state import Step
 
 
@@ -46,7 +47,8 @@ def line_search(state, step: Step, L):
         for j in range(-12, 7):
             alpha = sign * 0.01 * L / amax * 2.0 ** j
             s = step * alpha
-            if (state.mesh.cell_areas(Y + state.dcorners(s)) <= 0).any():
+            Yn = Y + state.dcorners(s)
+            if (state.mesh.cell_areas(Yn) <= 0).any() or self_intersections(state.mesh, Yn):
                 continue
             dE = asm.energy_change(Y, state.dcorners(s))
             if dE < best[0]:

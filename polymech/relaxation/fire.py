@@ -1,17 +1,26 @@
 r"""The first-order phase: FIRE 2.0 (Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020))
-on vertices and box, with T1/T2 checks every few steps.
+on the vertices, affine Newton steps on the box, T1/T2 checks as edges shorten.
 
 Far from equilibrium — a Voronoi start, right after many T1s — a step costs one energy +
 gradient evaluation (no Hessian, no factorization), so the topology can settle cheaply; the
 phase hands over to Newton once no topology change happened for ``FIRE_QUIET`` steps and the
 max force is below ``FIRE_HANDOVER`` × the model's force scale.
 
-Dynamics in mass-scaled coordinates: vertices have the mass h̄ (mean |diag H|), each relaxed box
-mode the mass ∂²E/∂e_m² (its affine stiffness), so that every coordinate has the same natural
-frequency scale and the time step is O(1). Semi-implicit Euler, FIRE 2.0's velocity mixing
-after the velocity update, the half-step correction on uphill power, and an initial delay.
-A step never moves a vertex by more than 5 % of the mean edge length, and a step that would
-invert a cell is undone (time step halved, velocities zeroed).
+* Vertices: FIRE in mass-scaled coordinates (mass h̄ = mean |diag H|, so the time step is
+  O(1)): semi-implicit Euler, FIRE 2.0's velocity mixing, the half-step correction on uphill
+  power, an initial delay; and, per vertex, a velocity against the vertex's own force is
+  zeroed (global FIRE resets only when the total power turns negative: one small cell can
+  overshoot into collapse while the rest of the tissue accelerates).
+* Box: not a FIRE coordinate. Its force is a sum over every cell, and a box accelerated by it
+  strains all cells at once and drives the small ones through collapse (seen on 10⁴-cell
+  Voronoi starts). Every ``BOX_EVERY`` steps instead the box takes one damped Newton step on
+  the affine energy E(e) (vertices carried by the strain), at most 2 % strain, kept only if
+  the energy falls.
+* Safety: a step never moves a vertex by more than 5 % of the mean edge length nor by more
+  than a quarter of its shortest edge (a short edge then shrinks through the T1 threshold
+  instead of turning over); a step that would invert a cell or turn an edge around is not
+  taken (T1s due are done first, else the time step is halved and the velocities zeroed); an
+  edge that falls below the T1 threshold triggers the topology check at once.
 """
 
 from __future__ import annotations
@@ -23,50 +32,92 @@ import numpy as np
 from ..tolerances import FIRE_HANDOVER, FIRE_QUIET
 from . import topology
 from .newton import Outcome
-from .state import Step
+from .state import State, Step
 
 N_DELAY, ALPHA0, F_INC, F_DEC, F_ALPHA = 20, 0.25, 1.1, 0.5, 0.99
+DT_MAX = 1.0
 MAX_MOVE = 0.05  # × mean edge length per step
+LOCAL_MOVE = 0.25  # × the vertex's shortest edge per step
+BOX_EVERY = 100  # steps between affine box steps (more often drives small cells to collapse)
+BOX_MAX_STRAIN = 0.02
+MAX_BAD = 50  # consecutive refused steps before the phase gives up ("stuck")
+VANISHING = 1e-4  # × mean edge: an edge this short that no T1 can take ends the phase
 
 
-def masses(state, ctx):
-    """(vertex mass, box-mode masses (nb,)) from one local-Hessian pass at ``state``."""
-    diag, d2E = state.assembler.diagonal(state.corners(), mixed=state.relax_box)
+def vertex_mass(state, ctx) -> float:
+    """Mean |diag H| at ``state`` (one local-Hessian pass, no sparse matrix)."""
+    diag, _ = state.assembler.diagonal(state.corners(), mixed=False)
     ctx.counters["hessian_diagonal"] = ctx.counters.get("hessian_diagonal", 0) + 1
-    h = float(np.abs(diag).mean()) or 1.0
-    me = np.abs(np.diag(d2E))[state.modes] if state.relax_box else np.zeros(0)
-    return h, np.where(me > 0, me, h * state.nv)
+    return float(np.abs(diag).mean()) or 1.0
+
+
+def affine_box_step(state, ctx, modes) -> State:
+    """One damped Newton step of the box strain on the affine energy (vertices carried by the
+    strain); the state unchanged when it does not lower the energy."""
+    Y = state.corners()
+    _, D = state.assembler.diagonal(Y, mixed=True)
+    ev = state.assembler.evaluate(Y, order=1, mixed=True)
+    ctx.counters["hessian_diagonal"] = ctx.counters.get("hessian_diagonal", 0) + 1
+    ctx.counters["energy_gradient"] += 1
+    g, Dm = ev.dE_de[modes], D[np.ix_(modes, modes)]
+    w = np.linalg.eigvalsh(Dm)
+    if w[0] <= 0:
+        return state
+    de_m = -np.linalg.solve(Dm, g)
+    big = np.abs(de_m).max()
+    if big > BOX_MAX_STRAIN:
+        de_m *= BOX_MAX_STRAIN / big
+    for _ in range(6):
+        de = np.zeros(3)
+        de[modes] = de_m
+        step = Step(np.zeros((state.nv, 2)), de)
+        dY = state.dcorners(step)
+        if ((state.mesh.cell_areas(Y + dY) > 0).all()
+                and state.assembler.energy_change(Y, dY) < 0):
+            return state.moved(state.apply(step))
+        de_m = 0.5 * de_m
+    return state
 
 
 def fire(state, ctx, budget, handover=True) -> Outcome:
-    """Run FIRE on ``state`` for at most ``budget`` steps; hand over (``Outcome('handover')``)
-    once the topology has settled and forces are small, or end ``collapsed`` / ``budget``."""
+    """Run the first-order phase on ``state`` for at most ``budget`` steps.
+
+    Returns
+    -------
+    Outcome
+        ``handover`` (topology settled, forces small — or converged), ``collapsed``,
+        ``stuck`` (steps refused ``MAX_BAD`` times in a row), ``vanishing`` (an edge going to
+        zero that no T1 can take) or ``budget``.
+    """
     opts = ctx.opts
     t_phase = time.perf_counter()
-    m_v, m_e = masses(state, ctx)
-    sv, se = 1.0 / np.sqrt(m_v), 1.0 / np.sqrt(m_e)  # x̃ = √m x, so dx = s · dx̃
-    dt_max, dt = 1.0, 0.1
+    box_modes = state.modes
+    cell_ids = state.cell_ids
+    state = State(state.model, state.mesh, False, cell_ids)
+    sv = 1.0 / np.sqrt(vertex_mass(state, ctx))  # x̃ = √m x, so dx = sv · dx̃
+    dt_max, dt = DT_MAX, 0.1 * DT_MAX
     dt_min = 0.02 * dt
     alpha, n_pos = ALPHA0, 0
+    changes_on = opts.t1 or opts.t2
+    if changes_on and topology.pending(state, opts):  # the start's short edges
+        state = topology.apply(state, opts, ctx.tlog, ctx.timings) or state
+    if len(box_modes):
+        state = affine_box_step(state, ctx, box_modes)
     v = np.zeros((state.nv, 2))  # velocities in scaled coordinates
-    ve = np.zeros(len(state.modes))
     ev = ctx.evaluate(state, 1)
-    quiet = 0
+    thr = topology.t1_threshold(state.mesh, opts)
+    quiet, n_bad, n_short = 0, 0, 0
     f_hand = FIRE_HANDOVER * ctx.force_scale
     out = None
     for it in range(budget):
-        maxf, smax, _ = ctx.metrics(state, ev)
+        maxf = float(np.hypot(ev.gradient[:, 0], ev.gradient[:, 1]).max())
         ctx.n_fire += 1
-        ctx.record("fire", state, ev.energy, maxf, smax)
-        if maxf <= ctx.ftol and smax <= ctx.stol:
-            out = Outcome("handover", state, ev)
-            break
-        if handover and quiet >= FIRE_QUIET and maxf < f_hand:
+        ctx.record("fire", state, ev.energy, maxf, 0.0)
+        if maxf <= ctx.ftol or (handover and quiet >= FIRE_QUIET and maxf < f_hand):
             out = Outcome("handover", state, ev)
             break
         f = -ev.gradient * sv
-        fe = -ev.dE_de[state.modes] * se if state.relax_box else np.zeros(0)
-        P = float(np.vdot(f, v) + np.vdot(fe, ve))
+        P = float(np.vdot(f, v))
         if P > 0:
             n_pos += 1
             if n_pos > N_DELAY:
@@ -77,51 +128,79 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             if it >= N_DELAY:
                 dt = max(dt * F_DEC, dt_min)
                 alpha = ALPHA0
-            if np.any(v) or np.any(ve):
-                state = state.moved(state.apply(Step(-0.5 * dt * v * sv,
-                                                     state.box_step(-0.5 * dt * ve * se))))
+            if v.any():
+                state = state.moved(state.apply(Step(-0.5 * dt * v * sv, np.zeros(3))))
             v[:] = 0.0
-            ve[:] = 0.0
+        v[(f * v).sum(axis=1) < 0] = 0.0  # local damping (see the module docstring)
         v += dt * f
-        ve += dt * fe
         if P > 0:
-            nf = np.sqrt(np.vdot(f, f) + np.vdot(fe, fe))
-            nv = np.sqrt(np.vdot(v, v) + np.vdot(ve, ve))
+            nf, nv = np.sqrt(np.vdot(f, f)), np.sqrt(np.vdot(v, v))
             if nf > 0:
                 v = (1 - alpha) * v + alpha * (nv / nf) * f
-                ve = (1 - alpha) * ve + alpha * (nv / nf) * fe
-        step = Step(dt * v * sv, state.box_step(dt * ve * se))
-        size = step.size(ctx.L_ref)
-        if size > MAX_MOVE * ctx.L_ref:
-            step = step * (MAX_MOVE * ctx.L_ref / size)
-        dY = state.dcorners(step)
-        if (state.mesh.cell_areas(state.corners() + dY) <= 0).any():
-            dt = max(dt * F_DEC, dt_min)
-            v[:] = 0.0
-            ve[:] = 0.0
-            alpha, n_pos = ALPHA0, 0
-            continue
-        state = state.moved(state.apply(step))
-        quiet += 1
-        if (it + 1) % opts.check_interval == 0:
+        du = dt * sv * v
+        Y = state.corners()
+        topo = state.mesh.topology
+        ep = topo.edges.pos
+        d_old = Y[ep[:, 1]] - Y[ep[:, 0]]
+        L_old = np.hypot(d_old[:, 0], d_old[:, 1])
+        starts, vedges = topo.vertex_edges
+        lmin = np.minimum.reduceat(L_old[vedges], starts)
+        cap = np.minimum(LOCAL_MOVE * lmin, MAX_MOVE * ctx.L_ref)
+        dn = np.hypot(du[:, 0], du[:, 1])
+        over = dn > cap
+        if over.any():
+            du[over] *= (cap[over] / dn[over])[:, None]
+        Yn = Y + du[state.mesh.indices]
+        d_new = Yn[ep[:, 1]] - Yn[ep[:, 0]]
+        bad = bool(((d_old * d_new).sum(axis=1) <= 0).any()
+                   or (state.mesh.cell_areas(Yn) <= 0).any())
+        L_new = np.hypot(d_new[:, 0], d_new[:, 1])
+        short = int((L_new < thr).sum())
+        if not bad and L_new.min() < VANISHING * ctx.L_ref and not (
+                changes_on and topology.pending(state.moved(
+                    state.mesh.with_geometry(state.mesh.vertices + du)), opts)):
+            # an edge vanishing where no T1 can take it: the phase cannot go on (the driver
+            # and Newton diagnose the singular state)
+            state = state.moved(state.mesh.with_geometry(state.mesh.vertices + du))
+            out = Outcome("vanishing", state, ctx.evaluate(state, 1))
+            break
+        due = (it + 1) % opts.check_interval == 0 or bad or short > n_short
+        if not bad:
+            state = state.moved(state.mesh.with_geometry(state.mesh.vertices + du))
+            quiet += 1
+        if due:
             coll = ctx.collapsed(state)
-            if (opts.t1 or opts.t2) and topology.pending(state, opts):
+            if changes_on and topology.pending(state, opts):
                 nv_old, n1 = state.nv, ctx.tlog.n_t1
                 new = topology.apply(state, opts, ctx.tlog, ctx.timings)
                 if new is not None:
-                    state = new
-                    quiet = 0
+                    state, quiet, bad = new, 0, False  # the topology change was the way out
                     if state.nv != nv_old:  # a T2 renumbered the vertices
                         v = np.zeros((state.nv, 2))
                     else:  # T1 keeps vertex ids; the swapped pairs start at rest
                         v[[x for r in ctx.tlog.t1[n1:] for x in r["edge"]]] = 0.0
                     coll = ctx.collapsed(state)
+            thr = topology.t1_threshold(state.mesh, opts)
+            d = state.mesh.edge_lengths()
+            n_short = int((d < thr).sum())
             if len(coll):
-                ev = ctx.evaluate(state, 1)
-                out = Outcome("collapsed", state, ev, coll)
+                out = Outcome("collapsed", state, ctx.evaluate(state, 1), coll)
                 break
+        if bad:
+            dt = max(dt * F_DEC, dt_min)
+            v[:] = 0.0
+            alpha, n_pos = ALPHA0, 0
+            n_bad += 1
+            if n_bad > MAX_BAD:
+                out = Outcome("stuck", state, ctx.evaluate(state, 1))
+                break
+            continue
+        n_bad = 0
+        if len(box_modes) and (it + 1) % BOX_EVERY == 0:
+            state = affine_box_step(state, ctx, box_modes)
         ev = ctx.evaluate(state, 1)
     if out is None:
         out = Outcome("budget", state, ev)
     ctx.timings["fire"] += time.perf_counter() - t_phase
+    out.state = State(out.state.model, out.state.mesh, ctx.opts.box, out.state.cell_ids)
     return out

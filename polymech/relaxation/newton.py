@@ -10,7 +10,7 @@ augmented matrix is positive definite (inertia of the factorization and of the b
 complement), so every step is a descent step even where H is indefinite or singular. Trial
 steps are accepted on the ratio of actual to predicted energy decrease, the actual one
 computed per element without cancellation, so the ratio stays meaningful down to forces of
-1e-12; steps that invert a cell are rejected. Once the tolerances are met a few polishing
+1e-12; steps that invert a cell or make one self-intersecting are rejected. Once the tolerances are met a few polishing
 steps take the state to rounding level (moduli at a residual stress σ are off by O(σ)).
 
 The phase ends with an :class:`Outcome`: ``converged`` (hand over to the stability check),
@@ -26,10 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import linalg
+from ..mesh.validate import self_intersections
 from ..tolerances import NEWTON_ACCEPT, NEWTON_MU0
 from . import topology
 from .escape import line_search, lowest_vertex_mode
 from .state import Step
+
+CHECK_FOLDS = True
 
 
 @dataclass
@@ -158,7 +161,7 @@ def _damped_step(state, ev, ctx, mu, nu, dpos_cache):
         t0 = time.perf_counter()
         dY = state.dcorners(step)
         Y = state.corners()
-        if (state.mesh.cell_areas(Y + dY) <= 0).any():
+        if (state.mesh.cell_areas(Y + dY) <= 0).any() or (CHECK_FOLDS and self_intersections(state.mesh, Y + dY)):
             ctx.timings["line_search"] += time.perf_counter() - t0
             mu *= 4.0
             nu = 2.0

@@ -86,18 +86,20 @@ def apply(state: State, opts, tlog: TopologyLog, timings) -> State | None:
             for q, i in enumerate(cand):
                 key = frozenset(int(cell_ids[c]) for c in changes.swap_cells(topo, i))
                 k = tlog.swap_count.get(key, 0)
-                lens[q] = min(opts.t1_new_length * thr * 2.0 ** k, 0.5 * thr / opts.t1_threshold)
-            e_old = model.energy(mesh)
+                lens[q] = min(opts.t1_new_length * thr * 2.0 ** min(k, 30),
+                              0.5 * thr / opts.t1_threshold)
             new_mesh, recs = changes.t1(mesh, cand, lens)
             if recs:
-                for r in recs:
+                quads = np.array([r["cells"] for r in recs])  # disjoint: one swap per cell
+                e_old = model.assembler.cell_energies(mesh.corner_positions(), quads.ravel())
+                model = model.rebind(new_mesh)
+                e_new = model.assembler.cell_energies(new_mesh.corner_positions(), quads.ravel())
+                dE = (e_new - e_old)[quads].sum(axis=1)
+                for r, d in zip(recs, dE):
                     key = frozenset(int(cell_ids[c]) for c in r["cells"])
                     tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
                     r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
-                model = model.rebind(new_mesh)
-                dE = model.energy(new_mesh) - e_old
-                for r in recs:
-                    r["energy_change"] = dE / len(recs)
+                    r["energy_change"] = float(d)
                 tlog.t1.extend(recs)
                 mesh = new_mesh
                 changed = True
