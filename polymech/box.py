@@ -30,17 +30,6 @@ def deformation_gradient(voigt):
     return np.eye(2) + np.einsum("m,mij->ij", e, STRAIN_MODES)
 
 
-def deform_box(box, F):
-    """Box rows a_i → a_i Fᵀ; ``box`` (2, 2), ``F`` (2, 2)."""
-    return np.asarray(box) @ np.asarray(F).T
-
-
-def box_area(box):
-    """Signed area det(box) of a box (2, 2)."""
-    b = np.asarray(box, dtype=float)
-    return float(b[0, 0] * b[1, 1] - b[0, 1] * b[1, 0])
-
-
 def to_fractional(x, box):
     """Fractional coordinates s with x = s @ box; ``x`` (..., 2)."""
     return np.linalg.solve(np.asarray(box).T, np.asarray(x).reshape(-1, 2).T).T.reshape(np.shape(x))

@@ -52,7 +52,7 @@ def phi_lattice(nx, ny, phi, h, w) -> PolygonMesh:
     centres = np.stack([cx, cy], axis=1) + np.array([w / 2, h / 4])
     polys = centres[:, None, :] + cell[None, :, :]
     box = np.array([[nx * w, 0.0], [0.0, ny * h]])
-    return PolygonMesh.from_polygons(list(polys), box=box)
+    return PolygonMesh.from_polygons(polys, box=box)
 
 
 def _check_counts(nx, ny):
@@ -68,8 +68,3 @@ def _check_counts(nx, ny):
     if ny_i < 1:
         raise ParameterError(f"ny must be >= 1 (got {ny_i})")
     return nx_i, ny_i
-
-
-def phi(nx, ny, phi, h, w) -> PolygonMesh:
-    """Alias of :func:`phi_lattice` (the CLI's ``generate phi``)."""
-    return phi_lattice(nx, ny, phi, h, w)

@@ -22,6 +22,7 @@ import os
 
 import numpy as np
 
+from ..box import to_fractional
 from ..errors import MeshError
 from ..mesh import PARAMETER_NAMES, PolygonMesh, corner_images
 from ..mesh.validate import check_box
@@ -217,7 +218,7 @@ def _build(path, pts, cells, cd, fd, box):
 
 def _min_image(path, xy, off, conn, box):
     """Per-corner images unwrapping each cell side by the fractional minimum image."""
-    s = np.linalg.solve(box.T, xy.T).T
+    s = to_fractional(xy, box)
     if (np.diff(off) < 1).any():
         raise MeshError(f"{path}: a cell has no corners")
     nxt = np.arange(1, len(conn) + 1)

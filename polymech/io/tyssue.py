@@ -18,6 +18,7 @@ import os
 
 import numpy as np
 
+from ..box import to_fractional
 from ..errors import MeshError
 from ..mesh import PolygonMesh, corner_images
 from ..mesh.validate import check_box
@@ -130,10 +131,10 @@ def read_tyssue(path, box=None) -> PolygonMesh:
                             scale=float(np.ptp(xy, axis=0).max()))
         except MeshError as exc:
             raise MeshError(f"{path}: {exc}") from None
-        s = np.linalg.solve(box.T, xy.T).T
+        s = to_fractional(xy, box)
         if "dx" in edge and "dy" in edge:
             d = np.column_stack([edge["dx"], edge["dy"]]).astype(float)
-            ds = np.linalg.solve(box.T, d.T).T
+            ds = to_fractional(d, box)
             # image of trgt relative to srce along each half-edge
             inc = np.rint(s[srce] + ds - s[trgt]).astype(np.int64)[edge_of_corner]
         else:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import geometry as geo
+from ..box import to_fractional
 from ..errors import MeshError
 from .polygon import PolygonMesh
 
@@ -120,7 +121,7 @@ def from_corners(corners, offsets, box=None, tol=1e-8, cell_data=None) -> Polygo
     scale = scale if scale > 0 else 1.0
     if box is not None:
         box = np.asarray(box, dtype=float).reshape(2, 2)
-        s = np.linalg.solve(box.T, Y.T).T
+        s = to_fractional(Y, box)
         sw = wrap01(s - np.floor(s))
         # merge in fractional space with periodic wrap; tolerance converted per axis
         ftol = tol * scale / np.min(np.linalg.norm(box, axis=1))

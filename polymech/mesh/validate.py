@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..box import to_fractional
 from ..errors import MeshError
 from .build import wrap01
 from .polygon import PARAMETER_NAMES
@@ -149,7 +150,7 @@ def _check_duplicate_vertices(mesh):
     lengths = mesh.edge_lengths()
     scale = float(np.median(lengths)) if len(lengths) else 1.0
     if mesh.periodic:
-        s = wrap01(np.linalg.solve(mesh.box.T, v.T).T)
+        s = wrap01(to_fractional(v, mesh.box))
         ftol = 1e-10 * scale / np.min(np.linalg.norm(mesh.box, axis=1))
         pairs = cKDTree(s, boxsize=1.0).query_pairs(ftol, output_type="ndarray")
     else:

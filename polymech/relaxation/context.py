@@ -62,12 +62,13 @@ class Context:
         self.ftol = max(self.opts.force_tol, f_floor)
         self.stol = max(self.opts.stress_tol, s_floor)
 
-    def evaluate(self, state, order=2):
-        """Energy and derivatives at ``state`` (mixed derivatives always: the box gradient and
-        the stress), timed and counted."""
+    def evaluate(self, state, order=2, mixed=None):
+        """Energy and derivatives at ``state``, timed and counted; ``mixed`` (default: at
+        order 2, or when periodic) adds the strain derivatives (box gradient, stress, Ξ)."""
         t0 = time.perf_counter()
-        ev = state.assembler.evaluate(state.corners(), order=order,
-                                      mixed=order >= 2 or state.mesh.periodic)
+        if mixed is None:
+            mixed = order >= 2 or state.mesh.periodic
+        ev = state.assembler.evaluate(state.corners(), order=order, mixed=mixed)
         self.timings["assembly"] += time.perf_counter() - t0
         self.counters["hessian" if order >= 2 else "energy_gradient"] += 1
         return ev
@@ -76,8 +77,10 @@ class Context:
         """(max vertex force, max |σ| over the relaxed box modes, stress (3,) or None)."""
         f = np.hypot(ev.gradient[:, 0], ev.gradient[:, 1])
         maxf = float(f.max()) if len(f) else 0.0
-        stress = ev.dE_de / state.mesh.area() if state.mesh.periodic else None
-        smax = float(np.abs(stress[state.modes]).max()) if state.relax_box else 0.0
+        stress = ev.dE_de / state.mesh.area() if (state.mesh.periodic
+                                                  and ev.dE_de is not None) else None
+        smax = (float(np.abs(stress[state.modes]).max())
+                if state.relax_box and stress is not None else 0.0)
         return maxf, smax, stress
 
     def record(self, phase, state, energy, maxf, smax, final=False):

@@ -104,7 +104,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     if len(box_modes):
         state = affine_box_step(state, ctx, box_modes)
     v = np.zeros((state.nv, 2))  # velocities in scaled coordinates
-    ev = ctx.evaluate(state, 1)
+    ev = ctx.evaluate(state, 1, mixed=False)
     thr = topology.t1_threshold(state.mesh, opts)
     quiet, n_bad, n_short = 0, 0, 0
     f_hand = FIRE_HANDOVER * ctx.force_scale
@@ -198,7 +198,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         n_bad = 0
         if len(box_modes) and (it + 1) % BOX_EVERY == 0:
             state = affine_box_step(state, ctx, box_modes)
-        ev = ctx.evaluate(state, 1)
+        ev = ctx.evaluate(state, 1, mixed=False)
     if out is None:
         out = Outcome("budget", state, ev)
     ctx.timings["fire"] += time.perf_counter() - t_phase

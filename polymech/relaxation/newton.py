@@ -14,7 +14,9 @@ computed per element without cancellation, so the ratio stays meaningful down to
 steps take the state to rounding level (moduli at a residual stress σ are off by O(σ)).
 
 The phase ends with an :class:`Outcome`: ``converged`` (hand over to the stability check),
-``topology`` (a T1 or T2 is due: the driver applies the batch and comes back), ``collapsed``,
+``topology`` (a T1 or T2 is due: the driver applies the batch and comes back; T1s of edges
+still above a quarter of the threshold are deferred to convergence, so that each symbolic
+analysis serves more iterations and each batch holds more swaps), ``collapsed``,
 ``stalled`` (no acceptable step: the driver falls back to FIRE) or ``budget``.
 """
 
@@ -61,7 +63,7 @@ def newton(state, ctx) -> Outcome:
         maxf, smax, _ = ctx.metrics(state, ev)
         ctx.record("newton", state, ev.energy, maxf, smax)
         coll = ctx.collapsed(state)
-        if len(coll) or ((opts.t1 or opts.t2) and topology.pending(state, opts)):
+        if len(coll) or ((opts.t1 or opts.t2) and topology.pending(state, opts, urgent=True)):
             return Outcome("topology" if not len(coll) else "collapsed", state, ev, coll)
         metric = max(maxf, smax)
         met = maxf <= ctx.ftol and smax <= ctx.stol and last_step <= step_tol
@@ -73,6 +75,8 @@ def newton(state, ctx) -> Outcome:
                 polishing = True
             last_metric = metric
         if met and not polishing:
+            if (opts.t1 or opts.t2) and topology.pending(state, opts):  # the deferred ones
+                return Outcome("topology", state, ev)
             return Outcome("converged", state, ev)
         # ------------------------------------------ negative-curvature step (Newton creeps)
         if (opts.escape_saddles and indefinite_streak >= 4

@@ -18,6 +18,10 @@ from .state import State
 log = logging.getLogger(__name__)
 
 
+#: Newton stops for a T1 at once only when an edge falls below this × the threshold
+URGENT = 0.25
+
+
 class TopologyLog:
     """Every change of one relaxation, and the hysteresis counts of the T1 quadruples."""
 
@@ -41,13 +45,20 @@ def t1_threshold(mesh, opts) -> float:
     return opts.t1_threshold * float(np.mean(mesh.edge_lengths()))
 
 
-def pending(state, opts) -> bool:
-    """Is there a T1 or T2 to do at this state?"""
+def pending(state, opts, urgent=False) -> bool:
+    """Is there a T1 or T2 to do at this state? With ``urgent``, only T2s and T1s of edges
+    below a quarter of the threshold (collapsing: Newton defers the others to its end, so
+    that one symbolic analysis serves more iterations and a batch holds more swaps)."""
     mesh = state.mesh
     if opts.t2 and len(_t2_cands(mesh, opts)):
         return True
     if opts.t1:
-        return len(changes.t1_candidates(mesh, t1_threshold(mesh, opts))) > 0
+        thr = t1_threshold(mesh, opts)
+        if urgent:
+            thr *= URGENT
+            if mesh.edge_lengths().min() >= thr:
+                return False
+        return len(changes.t1_candidates(mesh, thr)) > 0
     return False
 
 
