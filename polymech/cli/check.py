@@ -4,22 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import EXIT_OK, box_argument, print_json
+from .common import EXIT_OK, print_json
+from .inputs import add_input_arguments, read_input
 
 
 def add_parser(sub):
     c = sub.add_parser("check", help="validate a mesh file")
     c.add_argument("mesh")
-    box_argument(c)
+    add_input_arguments(c)
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-def read_input(args):
-    """The mesh named on the command line, with ``--box`` when given."""
-    from ..io import read_mesh
-
-    box = None if getattr(args, "box", None) is None else np.asarray(args.box).reshape(2, 2)
-    return read_mesh(args.mesh, box=box)
 
 
 def run(args, argv):

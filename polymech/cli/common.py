@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import sys
 
 import numpy as np
 
-from ..errors import PolymechError
 from ..io.paths import check_output  # noqa: F401  (re-exported for the verbs)
 
 EXIT_OK, EXIT_USAGE, EXIT_FLAGGED = 0, 2, 3

@@ -8,18 +8,16 @@ import numpy as np
 
 from .. import tolerances as tol
 from ..linalg import SOLVER_NAMES
-from .check import read_input
-from .common import (EXIT_FLAGGED, EXIT_OK, box_argument, check_output, command_line, fmt,
-                     number, print_json)
+from .common import EXIT_FLAGGED, EXIT_OK, check_output, command_line, fmt, number, print_json
+from .inputs import add_input_arguments, read_input
+from .model_args import add_model_arguments, build_model
 
 
 def add_parser(sub):
     m = sub.add_parser("moduli", help="ground state and elastic moduli of a mesh")
     m.add_argument("mesh")
-    m.add_argument("--p0", type=number("--p0"), help="preferred shape index (with --r)")
-    m.add_argument("--r", type=number("--r", low=0), help="rigidity ratio Gamma / (K A0)")
-    m.add_argument("--tension", type=number("--tension"), default=0.0,
-                   help="uniform line tension Lambda per edge")
+    add_input_arguments(m)
+    add_model_arguments(m)
     m.add_argument("--method", choices=("schur", "finite-strain"), default="schur")
     m.add_argument("--strain", type=number("--strain", low=-0.5, high=0.5, low_open=True,
                                            high_open=True), default=tol.STRAIN_EPS,
@@ -53,10 +51,6 @@ def add_parser(sub):
                    default=tol.FORCE_TOL, help="convergence: largest vertex force")
     m.add_argument("--max-iter", type=int, default=None,
                    help="relaxation iteration budget (default: scales with the mesh)")
-    box_argument(m)
-    m.add_argument("--unit-area", action="store_true",
-                   help="rescale the mesh to unit mean cell area first (e.g. label images, "
-                        "which come in pixels)")
     m.add_argument("-o", "--output", help="write the HDF5 results file (.h5)")
     m.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     m.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
@@ -64,7 +58,6 @@ def add_parser(sub):
 
 def run(args, argv):
     from ..io import write_results
-    from ..model import Model
     from ..relaxation import RelaxOptions
     from ..response import compute_moduli
     from .progress import RelaxProgress
@@ -75,10 +68,7 @@ def run(args, argv):
 
         raise PolymechError(f"--max-iter must be >= 1, got {args.max_iter}")
     mesh = read_input(args)
-    if args.unit_area:
-        mesh = mesh.scaled(1.0 / np.sqrt(np.mean(mesh.cell_areas())))
-    model = Model.vertex_model(mesh, args.p0, args.r,
-                               tension=args.tension if args.tension else None)
+    model = build_model(args, mesh)
     ropt = RelaxOptions(force_tol=args.force_tol, t1=not args.no_t1,
                         t1_threshold=args.t1_threshold, t2=not args.no_t2,
                         progress=None if args.quiet else RelaxProgress())

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import geometry as geo
 from ..errors import ParameterError
 
 

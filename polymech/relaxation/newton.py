@@ -108,7 +108,6 @@ def newton(state, ctx) -> Outcome:
 def _damped_step(state, ev, ctx, mu, nu, dpos_cache):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
     (None, mu, nu, raised) when no trial was acceptable."""
-    opts = ctx.opts
     H = ev.hessian
     h_bar = linalg.diag_scale(H)
     key = id(H.indices)
