@@ -75,6 +75,7 @@ class ElementSet:
 
     @property
     def m(self) -> int:
+        """Corners per element."""
         return self.pos.shape[1]
 
     def chunks(self):

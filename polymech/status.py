@@ -33,6 +33,7 @@ class Status(str, Enum):
 
     @property
     def ok(self) -> bool:
+        """True for Status.OK."""
         return self is Status.OK
 
 

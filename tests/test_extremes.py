@@ -195,3 +195,52 @@ def test_conditioning_translation_scale_and_stiffness_range():
         assert np.isfinite(res.relaxed.C).all()
         assert res.residual.max() < 1e-8
         assert res.smallest_nonzero_eigenvalue > 0
+
+
+def test_flags_carry_their_diagnostics(extremes):
+    """Every flagged point says why with the numbers behind the flag."""
+    from polymech.tolerances import SINGULAR_TOL
+
+    for (p0, r), res in extremes.items():
+        if res.status == "ok":
+            continue
+        assert res.status in FLAGS and res.message, (p0, r)
+        if res.status == "collapsed":
+            assert len(res.relax.collapsed_cells) > 0
+            assert not np.isfinite(res.relaxed.G) and res.to_dict()["relaxed"]["G"] is None
+        elif res.status == "singular" and "Xi_" in res.message:
+            nf = float(np.nanmax(res.null_fraction))
+            assert nf > SINGULAR_TOL and f"{nf:.3g}" in res.message, (p0, r, nf)
+        elif res.status == "singular":
+            chk = res.check
+            assert chk is not None and chk["non_analytic"], (p0, r, res.message)
+            plus, minus = chk["one_sided"]["+"], chk["one_sided"]["-"]
+            k = chk["non_analytic"][0]
+            assert abs(plus[k] - minus[k]) > 1e-2 * min(abs(plus[k]), abs(minus[k]), 1.0)
+        elif res.status == "not_converged":
+            if "Schur solve" in res.message:
+                assert res.residual.max() > 1e-9  # the direct path asks for 1e-10
+            else:
+                assert res.relax is not None and res.relax.status == "not_converged"
+
+
+@pytest.mark.parametrize("dp", [-1e-9, 1e-9])
+@pytest.mark.parametrize("r", [1e-3, 0.1, 1.0, 1e3])
+def test_within_1e9_of_p_star_the_null_space_flag_is_raised(extremes, dp, r):
+    """The soft modes of the regular lattice a hair away from p* fall below the zero-mode
+    threshold and couple to the strain: ‖Π_null Ξ‖/‖Ξ‖ of order one, flagged ``singular``."""
+    res = extremes[(PS + dp, r)]
+    assert res.status == "singular" and "Xi_" in res.message, res.message
+    assert float(np.nanmax(res.null_fraction)) > 1e-2
+
+
+@pytest.mark.parametrize("r", [0.1, 1.0, 1e3])
+def test_at_p_star_the_automatic_check_finds_the_kink(extremes, r):
+    """At p0 = p* exactly the lattice is floppy and responds one-sidedly in bulk: the ±ε check
+    runs on its own (no --check) and reports K(+ε) = 1 + r p*²/4 against K(−ε) = 1."""
+    res = extremes[(PS, r)]
+    assert res.check is not None, "the automatic ±eps check did not run"
+    assert res.status == "singular" and "K" in res.check["non_analytic"]
+    plus, minus = res.check["one_sided"]["+"]["K"], res.check["one_sided"]["-"]["K"]
+    assert abs(max(plus, minus) - (1 + r * PS**2 / 4)) < 1e-2 * (1 + r * PS**2 / 4)
+    assert abs(min(plus, minus) - 1.0) < 1e-2

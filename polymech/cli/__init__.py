@@ -31,6 +31,7 @@ EXIT_INTERRUPTED = 130
 
 
 def build_parser() -> Parser:
+    """The argument parser of every verb."""
     p = Parser(prog="polymech", description="Vertex-model mechanics of polygon meshes.")
     p.add_argument("--version", action="version", version=f"polymech {__version__}")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging on stderr")
@@ -41,6 +42,7 @@ def build_parser() -> Parser:
 
 
 def main(argv=None) -> int:
+    """Run the command line ``argv`` (default sys.argv[1:]); returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * args.verbose

@@ -23,6 +23,7 @@ class Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage dump) and exit code 2."""
 
     def error(self, message):
+        """Exit 2 with one line on stderr."""
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 

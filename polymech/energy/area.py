@@ -31,13 +31,16 @@ class AreaElasticity(EnergyTerm):
         self.A0 = A0
 
     def bind(self, n_cells, n_edges):
+        """K and A0 broadcast to (C,) and checked (K ≥ 0)."""
         return AreaElasticity(per_element(self.K, n_cells, "K", nonnegative=True),
                               per_element(self.A0, n_cells, "A0"))
 
     def parameters(self):
+        """{'K': (C,), 'A0': (C,)}."""
         return {"K": self.K, "A0": self.A0}
 
     def local(self, block, out, order=2):
+        """Energy, gradient K(A−A0)∇A and Hessian K∇A∇Aᵀ + K(A−A0)∂²A of ``block``."""
         K, A0 = self.K[block.ids], self.A0[block.ids]
         dA = block.A - A0
         out.energy += 0.5 * K * dA * dA
@@ -49,6 +52,7 @@ class AreaElasticity(EnergyTerm):
                 out.add_template(K * dA, geo.area_hessian(block.k))
 
     def change(self, Y, dY, ids):
+        """½K δA (δA + 2(A − A0)) with δA computed without cancellation, (n,)."""
         K, A0 = self.K[ids], self.A0[ids]
         A = geo.polygon_area(Y)
         d = geo.area_change(Y, dY)

@@ -32,13 +32,16 @@ class PerimeterElasticity(EnergyTerm):
         self.P0 = P0
 
     def bind(self, n_cells, n_edges):
+        """Γ and P0 broadcast to (C,) and checked (Γ ≥ 0)."""
         return PerimeterElasticity(per_element(self.Gamma, n_cells, "Gamma", nonnegative=True),
                                    per_element(self.P0, n_cells, "P0"))
 
     def parameters(self):
+        """{'Gamma': (C,), 'P0': (C,)}."""
         return {"Gamma": self.Gamma, "P0": self.P0}
 
     def local(self, block, out, order=2):
+        """Energy, gradient Γ(P−P0)∇P and Hessian Γ∇P∇Pᵀ + Γ(P−P0)Σ νν ᵀ/L of ``block``."""
         G, P0 = self.Gamma[block.ids], self.P0[block.ids]
         dP = block.P - P0
         out.energy += 0.5 * G * dP * dP
@@ -50,6 +53,7 @@ class PerimeterElasticity(EnergyTerm):
                 out.add_sides((G * dP)[:, None] * block.inv_L, block.nu)
 
     def change(self, Y, dY, ids):
+        """½Γ δP (δP + 2(P − P0)) with δP computed without cancellation, (n,)."""
         G, P0 = self.Gamma[ids], self.P0[ids]
         P = geo.polygon_perimeter(Y)
         d = geo.perimeter_change(Y, dY)

@@ -28,9 +28,11 @@ class LineTension(EnergyTerm):
         self.Lambda = Lambda
 
     def bind(self, n_cells, n_edges):
+        """Λ broadcast to (E,) and checked."""
         return LineTension(per_element(self.Lambda, n_edges, "Lambda"))
 
     def parameters(self):
+        """{'Lambda': (E,)}."""
         return {"Lambda": self.Lambda}
 
     def remap(self, old_topology, new_topology, cell_map=None):
@@ -59,6 +61,7 @@ class LineTension(EnergyTerm):
         return LineTension(np.where(found, lam[first[pos]], fill))
 
     def local(self, block, out, order=2):
+        """Energy ΛL, gradient ±Λt and Hessian (Λ/L) w wᵀ of the edges of ``block``."""
         lam = self.Lambda[block.ids]
         L, tt = block.L[:, 0], block.t[:, 0]  # side 0 runs end 0 → end 1
         out.energy += lam * L
@@ -71,5 +74,6 @@ class LineTension(EnergyTerm):
                 out.add_rank1(lam * block.inv_L[:, 0], np.stack([-nu, nu], axis=1))
 
     def change(self, Y, dY, ids):
+        """Λ δL with δL computed without cancellation, (n,)."""
         lam = self.Lambda[ids]
         return lam * geo.length_change(Y[:, 1] - Y[:, 0], dY[:, 1] - dY[:, 0])

@@ -6,7 +6,6 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..mesh import PolygonMesh
-from ..mesh.build import from_corners
 
 #: periodic copies of the seeds within this many mean spacings of the box are added so that
 #: every Voronoi cell of an original seed is complete (Poisson cells have a circumradius of
@@ -53,7 +52,7 @@ def voronoi(cells, seed=0, area=1.0) -> PolygonMesh:
                                  "seed")
         margin *= 2.0
     box = np.array([[L, 0.0], [0.0, L]])
-    return from_corners(corners, offsets, box=box, tol=1e-7)
+    return PolygonMesh.from_corners(corners, offsets, box=box, tol=1e-7)
 
 
 def _periodic_copies(pts, L, m):

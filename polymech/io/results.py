@@ -44,6 +44,7 @@ def _attrs(obj, **kv):
 
 
 def write_mesh_group(g, mesh: PolygonMesh):
+    """Write ``mesh`` (vertices, offsets, indices, images, box) into the h5py group ``g``."""
     g.create_dataset("vertices", data=mesh.vertices)
     g.create_dataset("offsets", data=mesh.offsets)
     g.create_dataset("indices", data=mesh.indices)
@@ -140,6 +141,7 @@ class StoredResult:
 
 
 def read_mesh_group(g) -> PolygonMesh:
+    """The :class:`PolygonMesh` stored in the h5py group ``g``."""
     box = g["box"][()] if "box" in g else None
     return PolygonMesh(g["vertices"][()], g["offsets"][()], g["indices"][()], g["images"][()],
                        box)
@@ -164,6 +166,7 @@ def read_results(path) -> StoredResult:
 
 
 def read_result_group(f) -> StoredResult:
+    """The stored result laid out under the h5py group ``f`` (a file or a sweep point)."""
     def attrs(name):
         return {k: _py(v) for k, v in f[name].attrs.items()} if name in f else {}
 

@@ -42,6 +42,7 @@ class QuietVTK:
         return False
 
     def errors(self):
+        """The error messages VTK reported inside the context."""
         return [m for m in getattr(self, "messages", []) if m.startswith("ERROR")]
 
 

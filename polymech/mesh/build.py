@@ -1,7 +1,8 @@
 """Meshes from polygon soups, vectorized: orientation, corner merging, periodic images.
 
-:func:`from_corners` takes every corner of every cell in one flat array (the form generators
-and readers produce), :func:`from_polygons` a sequence of per-cell arrays. Corners closer than
+:func:`merge_corners` takes every corner of every cell in one flat array (the form generators
+and readers produce), :func:`soup_arrays` turns a sequence of per-cell arrays into that form;
+:meth:`PolygonMesh.from_corners` and :meth:`PolygonMesh.from_polygons` build the mesh. Corners closer than
 ``tol`` × the median side length are merged into one vertex (modulo the box when periodic),
 cells are made counter-clockwise, and periodic vertices are wrapped into the box with per-corner
 images that keep every cell whole. No Python loop over cells.
@@ -14,7 +15,6 @@ import numpy as np
 from .. import geometry as geo
 from ..box import to_fractional
 from ..errors import MeshError
-from .polygon import PolygonMesh
 
 
 def wrap01(s):
@@ -55,44 +55,41 @@ def corner_images(steps, offsets):
     return images, closure
 
 
-def from_polygons(polygons, box=None, tol=1e-8, cell_data=None) -> PolygonMesh:
-    """Build a mesh from a soup of polygons, merging coincident corners.
-
-    Parameters
-    ----------
-    polygons : sequence of arrays (k_c, 2), or one array (C, k, 2)
-        Corner coordinates of each cell, any orientation (made counter-clockwise). For a
-        periodic mesh each polygon is given unwrapped (its edges are its true edges).
-    box : array (2, 2), optional
-        Rows the lattice vectors; corners are then merged modulo the box and vertices are
-        wrapped into it.
-    tol : float
-        Merge distance, relative to the median side length.
-    cell_data : mapping name → (C,), optional
-    """
+def soup_arrays(polygons):
+    """(corners (nnz, 2), offsets (C+1,)) of a sequence of per-cell arrays (k_c, 2) or of one
+    array (C, k, 2)."""
     if isinstance(polygons, np.ndarray) and polygons.ndim == 3:
         C, k = polygons.shape[:2]
         if polygons.shape[2] != 2:
             raise MeshError(f"polygons must have shape (C, k, 2), got {polygons.shape}")
-        return from_corners(polygons.reshape(-1, 2), np.arange(C + 1) * k, box, tol, cell_data)
+        return polygons.reshape(-1, 2), np.arange(C + 1) * k
     polys = [np.asarray(p, dtype=float).reshape(-1, 2) for p in polygons]
     if not polys:
         raise MeshError("no polygons given")
     sides = np.fromiter((len(p) for p in polys), dtype=np.int64, count=len(polys))
-    offsets = np.concatenate([[0], np.cumsum(sides)])
-    return from_corners(np.concatenate(polys), offsets, box, tol, cell_data)
+    return np.concatenate(polys), np.concatenate([[0], np.cumsum(sides)])
 
 
-def from_corners(corners, offsets, box=None, tol=1e-8, cell_data=None) -> PolygonMesh:
-    """Build a mesh from all corners in one array.
+def merge_corners(corners, offsets, box=None, tol=1e-8):
+    """The mesh arrays of a polygon soup given as all corners in one array.
+
+    Corners closer than ``tol`` × the median side length are merged into one vertex (modulo
+    the box when periodic), cells are made counter-clockwise, periodic vertices are wrapped
+    into the box with per-corner images that keep every cell whole.
 
     Parameters
     ----------
     corners : array (nnz, 2)
         Corner coordinates, cell after cell (cell c is ``corners[offsets[c]:offsets[c+1]]``).
     offsets : int array (C+1,)
-    box, tol, cell_data
-        As in :func:`from_polygons`.
+    box : array (2, 2), optional
+        Rows the lattice vectors.
+    tol : float
+        Merge distance, relative to the median side length.
+
+    Returns
+    -------
+    vertices (V, 2), offsets (C+1,), indices (nnz,), images (nnz, 2) or None, box
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -142,4 +139,4 @@ def from_corners(corners, offsets, box=None, tol=1e-8, cell_data=None) -> Polygo
     else:
         vertices = Y[first]
         images = None
-    return PolygonMesh(vertices, offsets, indices, images, box, cell_data or {})
+    return vertices, offsets, indices, images, box

@@ -23,10 +23,10 @@ from typing import Mapping
 import numpy as np
 
 from .. import geometry as geo
+from . import build
 from .topology import Topology
+from .validate import PARAMETER_NAMES, validate
 
-#: cell data names that are per-cell energy parameters (CONVENTIONS.md §1)
-PARAMETER_NAMES = ("K", "A0", "Gamma", "P0")
 
 
 def _readonly(a):
@@ -89,10 +89,12 @@ class PolygonMesh:
 
     @property
     def n_vertices(self) -> int:
+        """V."""
         return len(self.vertices)
 
     @property
     def n_cells(self) -> int:
+        """C."""
         return len(self.offsets) - 1
 
     @property
@@ -194,15 +196,32 @@ class PolygonMesh:
     # ------------------------------------------------------------------ construction / checks
     @classmethod
     def from_polygons(cls, polygons, box=None, tol=1e-8, cell_data=None) -> "PolygonMesh":
-        """Build a mesh from a soup of polygons (see :func:`polymech.mesh.build.from_polygons`)."""
-        from .build import from_polygons
+        """Build a mesh from a soup of polygons, merging coincident corners.
 
-        return from_polygons(polygons, box=box, tol=tol, cell_data=cell_data)
+        Parameters
+        ----------
+        polygons : sequence of arrays (k_c, 2), or one array (C, k, 2)
+            Corner coordinates of each cell, any orientation (made counter-clockwise). For a
+            periodic mesh each polygon is given unwrapped (its edges are its true edges).
+        box : array (2, 2), optional
+            Rows the lattice vectors; corners are then merged modulo the box and vertices are
+            wrapped into it.
+        tol : float
+            Merge distance, relative to the median side length.
+        cell_data : mapping name → (C,), optional
+        """
+        corners, offsets = build.soup_arrays(polygons)
+        return cls.from_corners(corners, offsets, box, tol, cell_data)
+
+    @classmethod
+    def from_corners(cls, corners, offsets, box=None, tol=1e-8, cell_data=None) -> "PolygonMesh":
+        """Build a mesh from all corners in one array (nnz, 2) and the CSR ``offsets``
+        (C+1,) (see :func:`polymech.mesh.build.merge_corners`)."""
+        v, off, idx, img, box = build.merge_corners(corners, offsets, box, tol)
+        return cls(v, off, idx, img, box, cell_data or {})
 
     def validate(self, area_rtol=1e-9) -> "PolygonMesh":
         """Check that this is a valid tiling (:func:`polymech.mesh.validate.validate`);
         raise :class:`~polymech.errors.MeshError` naming the first problem. Returns self."""
-        from .validate import validate
-
         validate(self, area_rtol=area_rtol)
         return self

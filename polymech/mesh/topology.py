@@ -62,6 +62,7 @@ class Edges:
 
     @property
     def n(self) -> int:
+        """E, the number of unique edges."""
         return len(self.verts)
 
 
@@ -84,6 +85,7 @@ class Topology:
 
     @property
     def n_cells(self) -> int:
+        """C."""
         return len(self.offsets) - 1
 
     @cached_property

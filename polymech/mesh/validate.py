@@ -19,7 +19,9 @@ import numpy as np
 from ..box import to_fractional
 from ..errors import MeshError
 from .build import wrap01
-from .polygon import PARAMETER_NAMES
+
+#: cell data names that are per-cell energy parameters (CONVENTIONS.md §1)
+PARAMETER_NAMES = ("K", "A0", "Gamma", "P0")
 
 
 def validate(mesh, area_rtol=1e-9):

@@ -84,6 +84,7 @@ class Context:
         return maxf, smax, stress
 
     def record(self, phase, state, energy, maxf, smax, final=False):
+        """Append to the history and call the progress callback."""
         self.history.append((phase, float(energy), float(maxf), float(smax)))
         if self.opts.progress is not None:
             self.opts.progress({"phase": phase, "iteration": self.n_newton + self.n_fire,

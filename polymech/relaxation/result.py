@@ -92,4 +92,5 @@ class RelaxResult:
 
     @property
     def converged(self) -> bool:
+        """True when the status is ok."""
         return self.status == Status.OK

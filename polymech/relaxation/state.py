@@ -86,12 +86,15 @@ class State:
 
     @property
     def assembler(self):
+        """The model's assembler."""
         return self.model.assembler
 
     def corners(self):
+        """Unwrapped corner positions of the current mesh, (nnz, 2)."""
         return self.mesh.corner_positions()
 
     def zero_step(self) -> Step:
+        """A step that moves nothing."""
         return Step(np.zeros((self.nv, 2)), np.zeros(3))
 
     def dcorners(self, step: Step):
@@ -122,6 +125,7 @@ class State:
         return constrain(H, self.fixed, diag, rows=self._rows)
 
     def box_step(self, de_modes) -> np.ndarray:
+        """The Voigt box strain (3,) of the relaxed modes' components ``de_modes``."""
         de = np.zeros(3)
         de[self.modes] = de_modes
         return de

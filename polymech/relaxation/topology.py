@@ -32,10 +32,12 @@ class TopologyLog:
 
     @property
     def n_t1(self):
+        """T1 transitions so far."""
         return len(self.t1)
 
     @property
     def n_t2(self):
+        """T2 transitions so far."""
         return len(self.t2)
 
 

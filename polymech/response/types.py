@@ -31,6 +31,7 @@ class Moduli:
 
     @classmethod
     def from_C(cls, C) -> "Moduli":
+        """The moduli of a Voigt stiffness ``C`` (3, 3) (symmetrized), CONVENTIONS.md §3."""
         C = 0.5 * (np.asarray(C, dtype=float) + np.asarray(C, dtype=float).T)
         c11, c22, c12, c66 = C[0, 0], C[1, 1], C[0, 1], C[2, 2]
         K = 0.25 * (c11 + c22 + 2 * c12)
@@ -43,6 +44,7 @@ class Moduli:
         return cls(C, float(G), float(K), float(Y), float(nu), float(c66))
 
     def to_dict(self) -> dict:
+        """{'C', 'G', 'K', 'Y', 'nu', 'G_xy'} with None for non-finite values (JSON)."""
         return {"C": [[json_number(x) for x in row] for row in self.C], "G": json_number(self.G), "K": json_number(self.K), "Y": json_number(self.Y),
                 "nu": json_number(self.nu), "G_xy": json_number(self.G_xy)}
 
@@ -116,6 +118,7 @@ class ModuliResult:
 
     @property
     def ok(self) -> bool:
+        """True when the status is ok."""
         return self.status == Status.OK
 
     def to_dict(self) -> dict:
