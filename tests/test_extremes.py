@@ -68,12 +68,13 @@ def test_flags_only_where_the_physics_is_singular(extremes):
 
     One known exception: p0 = 6 at r = 1e3, whose untangled zero-energy states need boxes of
     aspect ratio 3 – 6; the 4 × 4 lattice meets cells that would fold (self-intersect) on the
-    way, which the relaxation refuses, and it reports ``not_converged`` rather than the
-    tangled zero-energy state an unchecked minimizer lands in."""
+    way, which Newton refuses, and the run is flagged (``not_converged``, or ``singular`` for a
+    tangled state) rather than reported as the tangled zero-energy state an unchecked
+    minimizer lands in."""
     for (p0, r), res in extremes.items():
         m = mf.mean_field(p0, r)
         collapsed = m.regime == "collapsed" or (np.isfinite(m.a) and m.a < 1e-6)
-        if (p0, r) == (6.0, 1e3) and res.status == "not_converged":
+        if (p0, r) == (6.0, 1e3) and res.status in ("not_converged", "singular"):
             continue
         if abs(p0 - PS) > 1.5e-3 and not collapsed and r <= 1e3:
             assert res.status == "ok", (p0, r, res.status, res.message)
@@ -211,6 +212,10 @@ def test_flags_carry_their_diagnostics(extremes):
         elif res.status == "singular" and "Xi_" in res.message:
             nf = float(np.nanmax(res.null_fraction))
             assert nf > SINGULAR_TOL and f"{nf:.3g}" in res.message, (p0, r, nf)
+        elif res.status == "singular" and "tangled" in res.message:
+            from polymech.mesh.validate import self_intersections
+
+            assert self_intersections(res.mesh, res.mesh.corner_positions())
         elif res.status == "singular":
             chk = res.check
             assert chk is not None and chk["non_analytic"], (p0, r, res.message)

@@ -27,9 +27,7 @@ import os
 import time
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..errors import ParameterError, SolverError
 from .sparse import upper
@@ -42,6 +40,10 @@ BACKENDS = ("pardiso", "superlu", "cholmod", "dense")
 ITERATIVE = ("minres", "cg")
 #: every name ``solver=`` accepts
 SOLVER_NAMES = ("auto",) + BACKENDS + ITERATIVE
+#: ``auto`` takes the dense eigendecomposition below this many unknowns: faster than a sparse
+#: factorization there, exact inertia, and no sparse-solver library to load (a small run
+#: starts in well under a second)
+AUTO_DENSE_MAX = 300
 
 _AVAILABLE = None
 
@@ -107,10 +109,13 @@ def check_solver_name(name) -> str:
     return name
 
 
-def resolve_backend(name: str) -> str:
-    """Map ``'auto'`` to the fastest available direct backend; check explicit names."""
+def resolve_backend(name: str, n=None) -> str:
+    """Map ``'auto'`` to the fastest available direct backend for a system of ``n`` unknowns
+    (dense below :data:`AUTO_DENSE_MAX`); check explicit names."""
     name = check_solver_name(name)
     if name == "auto":
+        if n is not None and n < AUTO_DENSE_MAX:
+            return "dense"
         return available_backends()[0]
     if name in ITERATIVE:
         return name
@@ -140,8 +145,10 @@ class Factorization:
         """A⁻¹ b for ``b`` (n,) or (n, k)."""
         raise NotImplementedError
 
-    def operator(self) -> spla.LinearOperator:
+    def operator(self):
         """A⁻¹ as a SciPy linear operator (for ARPACK's shift-invert mode)."""
+        import scipy.sparse.linalg as spla
+
         return spla.LinearOperator((self.n, self.n), matvec=self.solve, matmat=self.solve,
                                    dtype=float)
 
@@ -232,6 +239,8 @@ class _SuperLU(Factorization):
     backend = "superlu"
 
     def __init__(self, A):
+        import scipy.sparse.linalg as spla
+
         t0 = time.perf_counter()
         self.n = A.shape[0]
         lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
@@ -272,7 +281,7 @@ class _Dense(Factorization):
         t0 = time.perf_counter()
         M = A.toarray() if sp.issparse(A) else np.asarray(A, dtype=float)
         self.n = M.shape[0]
-        w, V = sla.eigh(0.5 * (M + M.T))
+        w, V = np.linalg.eigh(0.5 * (M + M.T))
         self.eigenvalues = w
         self._w, self._V = w, V
         self.inertia = (int((w > 0).sum()), int((w < 0).sum()))
@@ -300,8 +309,8 @@ class Factorizer:
         Time spent in factorizations.
     """
 
-    def __init__(self, backend="auto"):
-        self.backend = resolve_backend(backend)
+    def __init__(self, backend="auto", n=None):
+        self.backend = resolve_backend(backend, n)
         if self.backend in ITERATIVE:
             raise ParameterError(f"'{self.backend}' is an iterative solver, not a factorization")
         self._handle = None

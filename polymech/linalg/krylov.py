@@ -8,7 +8,6 @@ import warnings
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..tolerances import ITERATIVE_RTOL, ZERO_TOL
 from .pinv import SolveReport
@@ -30,6 +29,7 @@ def iterative_solve(H, B, method="minres", rtol=ITERATIVE_RTOL, maxiter=5000, ze
     are flagged by :func:`polymech.response.schur.schur_moduli`.
     """
     import pyamg
+    import scipy.sparse.linalg as spla
 
     B = np.asarray(B, dtype=float)
     H = sp.csr_matrix(H)

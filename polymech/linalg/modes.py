@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..tolerances import ZERO_TOL
 from .backends import Factorization, Factorizer
@@ -136,6 +135,8 @@ def lowest_eigenvalues(H, F: Factorization, tau, n_zero, k=3, k_filter=4, maxite
         Eigenvalues found, ascending (the zero cluster included when computed directly).
     smallest_nonzero : float or nan
     """
+    import scipy.sparse.linalg as spla
+
     n = H.shape[0]
     nz = int(n_zero or 0)
     shift = tau if shift is None else shift
@@ -166,6 +167,8 @@ def lowest_eigenvalues(H, F: Factorization, tau, n_zero, k=3, k_filter=4, maxite
 def lowest_mode(H, fz: Factorizer, shift0, maxiter=2000):
     """The lowest eigenpair (λ, v) of symmetric sparse H by shift-invert Lanczos, shifting
     until H + shift·I is positive definite (inertia) first; None if ARPACK fails."""
+    import scipy.sparse.linalg as spla
+
     shift = shift0
     F = None
     for _ in range(40):

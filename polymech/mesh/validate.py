@@ -143,9 +143,42 @@ def _check_cell_data(mesh):
                 raise MeshError(f"cell data '{name}' must be >= 0 (cell {c}: {a[c]:.6g})")
 
 
-def _check_duplicate_vertices(mesh):
-    from scipy.spatial import cKDTree
+def near_pair(points, tol, period=None):
+    """The first pair (i, j) of ``points`` (n, 2) closer than ``tol`` per coordinate, or None.
 
+    Grid hashing (no KD-tree, so reading a mesh does not load scipy.spatial): two points that
+    close share a cell of side 2·tol in one of four grids shifted by tol; candidates found by
+    sorting are then checked exactly. ``period`` (scalar) wraps coordinates (fractional
+    coordinates of a periodic mesh, period 1)."""
+    p = np.asarray(points, dtype=float)
+    if len(p) < 2 or not tol > 0:
+        return None
+    h = 2.0 * tol
+    best = None
+    for sx in (0.0, tol):
+        for sy in (0.0, tol):
+            q = np.floor((p + np.array([sx, sy])) / h).astype(np.int64)
+            if period is not None:
+                nb = max(int(np.floor(period / h)), 1)
+                q %= nb
+            order = np.lexsort((q[:, 1], q[:, 0]))
+            qs = q[order]
+            same = np.flatnonzero((qs[1:] == qs[:-1]).all(axis=1))
+            if not len(same):
+                continue
+            a, b = order[same], order[same + 1]
+            d = np.abs(p[a] - p[b])
+            if period is not None:
+                d = np.minimum(d, period - d)
+            close = (d < tol).all(axis=1)
+            if close.any():
+                k = int(np.flatnonzero(close)[0])
+                pair = tuple(sorted((int(a[k]), int(b[k]))))
+                best = pair if best is None or pair < best else best
+    return best
+
+
+def _check_duplicate_vertices(mesh):
     v = mesh.vertices
     if len(v) < 2:
         return
@@ -153,13 +186,11 @@ def _check_duplicate_vertices(mesh):
     scale = float(np.median(lengths)) if len(lengths) else 1.0
     if mesh.periodic:
         s = wrap01(to_fractional(v, mesh.box))
-        ftol = 1e-10 * scale / np.min(np.linalg.norm(mesh.box, axis=1))
-        pairs = cKDTree(s, boxsize=1.0).query_pairs(ftol, output_type="ndarray")
+        pair = near_pair(s, 1e-10 * scale / np.min(np.linalg.norm(mesh.box, axis=1)), period=1.0)
     else:
-        pairs = cKDTree(v).query_pairs(1e-10 * scale, output_type="ndarray")
-    if len(pairs):
-        i, j = sorted(int(x) for x in pairs[0])
-        raise MeshError(f"vertices {i} and {j} coincide (duplicate vertex)")
+        pair = near_pair(v, 1e-10 * scale)
+    if pair is not None:
+        raise MeshError(f"vertices {pair[0]} and {pair[1]} coincide (duplicate vertex)")
 
 
 def _orient(a, b, c):

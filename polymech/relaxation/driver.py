@@ -63,7 +63,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     opts = options or RelaxOptions(**kw)
     if options is not None and kw:
         opts = dataclasses.replace(options, **kw)
-    backend = linalg.resolve_backend(opts.solver)
+    backend = linalg.resolve_backend(opts.solver, 2 * mesh.n_vertices)
     if backend in linalg.ITERATIVE:
         raise ParameterError(f"the relaxation needs a direct solver (Newton factorizes), not "
                              f"'{backend}'")
@@ -94,7 +94,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         state, last_ev = out.state, out.evaluation
         if out.kind == "topology":
             n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
-            new = topology.apply(state, opts, ctx.tlog, ctx.timings)
+            new = topology.apply(state, opts, ctx.tlog, ctx.timings, ctx.forced_t1)
+            ctx.forced_t1 = []
             if new is None:
                 status = Status.NOT_CONVERGED
                 message = "T1/T2 transitions are due but none could be applied"

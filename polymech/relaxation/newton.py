@@ -16,7 +16,9 @@ steps take the state to rounding level (moduli at a residual stress σ are off b
 The phase ends with an :class:`Outcome`: ``converged`` (hand over to the stability check),
 ``topology`` (a T1 or T2 is due: the driver applies the batch and comes back; T1s of edges
 still above a quarter of the threshold are deferred to convergence, so that each symbolic
-analysis serves more iterations and each batch holds more swaps), ``collapsed``,
+analysis serves more iterations and each batch holds more swaps; an edge whose turning over
+inside a cell keeps refusing the steps is swapped whatever its length — geometrically the
+T1 has happened), ``collapsed``,
 ``stalled`` (no acceptable step: the driver falls back to FIRE) or ``budget``.
 """
 
@@ -34,7 +36,23 @@ from . import topology
 from .escape import line_search, lowest_vertex_mode
 from .state import Step
 
-CHECK_FOLDS = True
+#: a Newton trial refused this many times because the same edge would turn over inside a
+#: cell (the sides before and after it crossing) ends the phase with that edge swapped (T1)
+FOLD_T1 = 3
+
+
+def _turning_edge(mesh, c, i, j):
+    """The edge between crossing sides i and j of cell c when they are one side apart (the
+    cell folds around it), else None."""
+    k = int(mesh.topology.sides[c])
+    mid = None
+    if (i + 2) % k == j:
+        mid = (i + 1) % k
+    elif (j + 2) % k == i:
+        mid = (j + 1) % k
+    if mid is None:
+        return None
+    return int(mesh.topology.edges.side[mesh.offsets[c] + mid])
 
 
 @dataclass
@@ -65,6 +83,11 @@ def newton(state, ctx) -> Outcome:
         coll = ctx.collapsed(state)
         if len(coll) or ((opts.t1 or opts.t2) and topology.pending(state, opts, urgent=True)):
             return Outcome("topology" if not len(coll) else "collapsed", state, ev, coll)
+        turning = [e for e, cnt in ctx.fold_counts.items() if cnt >= FOLD_T1]
+        if opts.t1 and turning:
+            ctx.fold_counts.clear()
+            ctx.forced_t1 = turning
+            return Outcome("topology", state, ev)
         metric = max(maxf, smax)
         met = maxf <= ctx.ftol and smax <= ctx.stol and last_step <= step_tol
         polishing = False
@@ -164,8 +187,13 @@ def _damped_step(state, ev, ctx, mu, nu, dpos_cache):
         t0 = time.perf_counter()
         dY = state.dcorners(step)
         Y = state.corners()
-        if (state.mesh.cell_areas(Y + dY) <= 0).any() or (CHECK_FOLDS and self_intersections(state.mesh, Y + dY)):
+        folds = self_intersections(state.mesh, Y + dY)
+        if (state.mesh.cell_areas(Y + dY) <= 0).any() or folds:
             ctx.timings["line_search"] += time.perf_counter() - t0
+            for c, i, j in folds:
+                e = _turning_edge(state.mesh, c, i, j)
+                if e is not None:
+                    ctx.fold_counts[e] = ctx.fold_counts.get(e, 0) + 1
             mu *= 4.0
             nu = 2.0
             continue

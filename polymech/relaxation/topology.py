@@ -71,9 +71,10 @@ def _t2_cands(mesh, opts):
                                  edge_area=0.1 * a)
 
 
-def apply(state: State, opts, tlog: TopologyLog, timings) -> State | None:
-    """Apply every pending T2, then every pending T1 (a batch); a new :class:`State` with the
-    model rebound, or None when nothing changed."""
+def apply(state: State, opts, tlog: TopologyLog, timings, forced=()) -> State | None:
+    """Apply every pending T2, then every pending T1 (a batch; the edge ids ``forced`` too,
+    whatever their length, where a swap is possible); a new :class:`State` with the model
+    rebound, or None when nothing changed."""
     t0 = time.perf_counter()
     mesh, model, cell_ids = state.mesh, state.model, state.cell_ids
     changed = False
@@ -93,25 +94,29 @@ def apply(state: State, opts, tlog: TopologyLog, timings) -> State | None:
     if opts.t1:
         thr = t1_threshold(mesh, opts)
         cand = changes.t1_candidates(mesh, thr)
+        if len(forced) and not changed:  # (a T2 renumbered the edges: forced ids are stale)
+            extra = changes.t1_candidates(mesh, np.inf)
+            cand = np.concatenate([cand, np.intersect1d(extra, np.asarray(forced))])
         if len(cand):
             topo = mesh.topology
             lens = np.empty(len(cand))
             for q, i in enumerate(cand):
-                key = frozenset(int(cell_ids[c]) for c in changes.swap_cells(topo, i))
+                key = frozenset(int(cell_ids[c]) for c in changes.swap_cells(topo, i) if c >= 0)
                 k = tlog.swap_count.get(key, 0)
                 lens[q] = min(opts.t1_new_length * thr * 2.0 ** min(k, 30),
                               0.5 * thr / opts.t1_threshold)
             new_mesh, recs = changes.t1(mesh, cand, lens)
             if recs:
                 quads = np.array([r["cells"] for r in recs])  # disjoint: one swap per cell
-                e_old = model.assembler.cell_energies(mesh.corner_positions(), quads.ravel())
+                inside = quads >= 0  # −1: the outside, at a boundary swap of an open patch
+                e_old = model.assembler.cell_energies(mesh.corner_positions(), quads[inside])
                 model = model.rebind(new_mesh)
-                e_new = model.assembler.cell_energies(new_mesh.corner_positions(), quads.ravel())
-                dE = (e_new - e_old)[quads].sum(axis=1)
+                e_new = model.assembler.cell_energies(new_mesh.corner_positions(), quads[inside])
+                dE = np.where(inside, (e_new - e_old)[np.maximum(quads, 0)], 0.0).sum(axis=1)
                 for r, d in zip(recs, dE):
-                    key = frozenset(int(cell_ids[c]) for c in r["cells"])
+                    key = frozenset(int(cell_ids[c]) for c in r["cells"] if c >= 0)
                     tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
-                    r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
+                    r["cells"] = tuple(int(cell_ids[c]) if c >= 0 else -1 for c in r["cells"])
                     r["energy_change"] = float(d)
                 tlog.t1.extend(recs)
                 mesh = new_mesh

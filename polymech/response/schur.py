@@ -90,7 +90,7 @@ def schur_moduli(model, mesh, *, solver="auto", zero_tol=ZERO_TOL, singular_tol=
     """
     t0 = time.perf_counter()
     timings = {}
-    backend = linalg.resolve_backend(solver)
+    backend = linalg.resolve_backend(solver, 2 * mesh.n_vertices)
     fixed = fixed_dofs(mesh)
     if (reuse is not None and reuse.mesh is mesh and backend not in linalg.ITERATIVE
             and backend == reuse.factorizer.backend and count_zero
