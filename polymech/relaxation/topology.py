@@ -41,6 +41,11 @@ class TopologyLog:
         return len(self.t2)
 
 
+def _orig(cell_ids, cells):
+    """Start-mesh ids of current cell ids (−1, the outside of a patch, stays −1)."""
+    return tuple(int(cell_ids[c]) if c >= 0 else -1 for c in cells)
+
+
 def t1_threshold(mesh, opts) -> float:
     """Absolute T1 threshold: ``opts.t1_threshold`` × the current mean edge length (a
     uniformly shrinking or growing tissue triggers nothing)."""
