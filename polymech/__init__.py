@@ -12,7 +12,7 @@ Data flow: mesh → model (energy terms) → relaxed state → linear response �
 
 from ._version import __version__
 from . import generate, meanfield
-from .energy import AreaElasticity, LineTension, PerimeterElasticity
+from .energy import AreaElasticity, CellTerm, EdgeTerm, LineTension, PerimeterElasticity
 from .errors import MeshError, ParameterError, PolymechError
 from .io import read_mesh, read_results, write_mesh, write_results
 from .mesh import PolygonMesh
@@ -27,5 +27,5 @@ __all__ = [
     "LineTension", "relax", "RelaxOptions", "RelaxResult", "compute_moduli", "schur_moduli",
     "affine_moduli", "finite_strain_moduli", "Moduli", "ModuliResult", "Status", "read_mesh",
     "write_mesh", "read_results", "write_results", "generate", "meanfield", "PolymechError",
-    "MeshError", "ParameterError",
+    "MeshError", "ParameterError", "CellTerm", "EdgeTerm",
 ]

@@ -34,6 +34,8 @@ class Model:
 
     def __init__(self, mesh, terms, meta=None):
         topo = mesh.topology
+        # user terms may name mesh cell data as parameters (polymech.energy.user)
+        terms = [t.for_mesh(mesh) if hasattr(t, "for_mesh") else t for t in terms]
         n_edges = topo.edges.n if any(t.support == "edges" for t in terms) else 0
         self.topology = topo
         self.terms = tuple(t.bind(topo.n_cells, n_edges) for t in terms)

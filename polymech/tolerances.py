@@ -62,3 +62,15 @@ STRAIN_EPS = 1e-3
 CHECK_EPS = 1e-4
 #: floppy states up to this many vertices get the ±ε check automatically
 AUTO_CHECK_VERTICES = 20000
+
+# ---------------------------------------------------------------- user-defined energy terms
+#: user-term kernels run on blocks of these two row counts (padded; one or two compilations per
+#: side count and derivative order however the bucket sizes change)
+USER_TERM_SMALL_ROWS = 64
+USER_TERM_ROWS = 1024
+#: a user term whose energy changes by more than this (relative) under a rigid shift of test
+#: elements is not translation invariant (an error)
+USER_TERM_TRANSLATION_RTOL = 1e-8
+#: energy changes of user terms by Gauss–Legendre quadrature of the directional derivative for
+#: steps up to this × the element's shortest side, by direct difference beyond
+USER_TERM_CHANGE_STEP = 0.1

@@ -47,3 +47,11 @@ def test_disordered_ensemble_example_runs(tmp_path, capsys):
 
     rows = json.loads((tmp_path / "ensemble.json").read_text())
     assert len(rows) == 4 and all("G" in q for q in rows)
+
+
+def test_user_terms_gallery_example_runs(capsys):
+    mod = _load("user_terms_gallery")
+    assert mod.main(["--nx", "2", "--ny", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "anisotropic tension" in out and "elongation penalty" in out
+    assert "relaxed C agrees to" in out

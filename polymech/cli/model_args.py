@@ -1,21 +1,102 @@
-"""Command-line options that define the energy (model) of a run, and the model they build."""
+"""Command-line options that define the energy (model) of a run, and the model they build.
+
+Built-in terms: ``--p0``, ``--r`` (the dimensionless vertex model), ``--tension``. User terms
+(CONVENTIONS.md §8): ``--cell-term FILE:FUNC`` and ``--edge-term FILE:FUNC`` (repeatable), with
+their parameters from ``--param NAME=VALUE`` (one list shared by all terms, each function's
+parameters looked up by name; VALUE a number or the name of a mesh cell-data array), else from
+mesh cell data of the same name, else from the function's default. JAX is imported only when a
+user term is given.
+"""
 
 from __future__ import annotations
+
+import argparse
 
 from .common import number
 
 
+def _param(s):
+    name, sep, value = s.partition("=")
+    name = name.strip()
+    if not sep or not name.isidentifier() or not value.strip():
+        raise argparse.ArgumentTypeError(f"--param expects NAME=VALUE, got {s!r}")
+    value = value.strip()
+    try:
+        float(value)
+    except ValueError:
+        if not value.isidentifier():
+            raise argparse.ArgumentTypeError(
+                f"--param {name}: {value!r} is neither a number nor a cell-data name") from None
+        return name, value  # the name of a mesh cell-data array
+    return name, number(f"--param {name}")(value)
+
+
 def add_model_arguments(p):
-    """--p0, --r, --tension."""
+    """--p0, --r, --tension, --cell-term, --edge-term, --param."""
     p.add_argument("--p0", type=number("--p0"), help="preferred shape index (with --r)")
     p.add_argument("--r", type=number("--r", low=0), help="rigidity ratio Gamma / (K A0)")
     p.add_argument("--tension", type=number("--tension"), default=0.0,
                    help="uniform line tension Lambda per edge")
+    p.add_argument("--cell-term", action="append", default=[], metavar="FILE:FUNC",
+                   help="add the user cell energy FUNC(xp, xy, ...) of the Python file FILE "
+                        "(repeatable; needs the 'jax' extra)")
+    p.add_argument("--edge-term", action="append", default=[], metavar="FILE:FUNC",
+                   help="add the user edge energy FUNC(xp, a, b, ...) (repeatable)")
+    p.add_argument("--param", action="append", default=[], type=_param, metavar="NAME=VALUE",
+                   help="a user-term parameter: a number or a mesh cell-data name (repeatable)")
+
+
+def user_terms(args, mesh):
+    """The user terms the options name, loaded and checked (empty without any)."""
+    from ..errors import PolymechError
+
+    specs = [("cell", s, "--cell-term") for s in getattr(args, "cell_term", [])] + \
+            [("edge", s, "--edge-term") for s in getattr(args, "edge_term", [])]
+    params = {}
+    for name, value in getattr(args, "param", []):
+        if name in params:
+            raise PolymechError(f"--param {name} given twice")
+        params[name] = value
+    if not specs:
+        if params:
+            raise PolymechError("--param sets parameters of user terms: give --cell-term or "
+                                "--edge-term")
+        return []
+    from ..energy.user_files import load_term, parse_spec, term_parameters, load_function
+
+    terms, used = [], set()
+    for kind, spec, option in specs:
+        file, func = parse_spec(spec, option)
+        term = load_term(file, func, kind, params, mesh, strict=False)
+        used.update(term_parameters(load_function(file, func), kind)[0])
+        terms.append(term)
+    unused = sorted(set(params) - used)
+    if unused:
+        raise PolymechError(f"--param {unused[0]}: no user term has a parameter of that name")
+    return terms
 
 
 def build_model(args, mesh):
-    """The :class:`~polymech.model.Model` the options describe, on ``mesh``."""
+    """The :class:`~polymech.model.Model` the options describe, on ``mesh``.
+
+    The vertex model (area and perimeter elasticity) is included when ``--p0``/``--r`` are
+    given or the mesh carries per-cell Gamma and P0; with user terms and neither, the model is
+    the user terms (and ``--tension``) alone.
+    """
     from ..model import Model
 
-    return Model.vertex_model(mesh, args.p0, args.r,
-                              tension=args.tension if args.tension else None)
+    tension = args.tension if args.tension else None
+    extra = user_terms(args, mesh)
+    if not extra:
+        return Model.vertex_model(mesh, args.p0, args.r, tension=tension)
+    from ..energy import LineTension
+
+    cd = mesh.cell_data
+    if args.p0 is not None or args.r is not None or ("Gamma" in cd and "P0" in cd):
+        base = Model.vertex_model(mesh, args.p0, args.r, tension=tension)
+        terms, meta = list(base.terms), dict(base.meta)
+    else:
+        terms = [LineTension(tension)] if tension is not None else []
+        meta = {"tension": tension} if tension is not None else {}
+    meta["user_terms"] = ",".join(t.name for t in extra)
+    return Model(mesh, terms + extra, meta)

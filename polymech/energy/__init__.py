@@ -5,5 +5,7 @@ from .area import AreaElasticity
 from .base import EnergyTerm, Local
 from .perimeter import PerimeterElasticity
 from .tension import LineTension
+from .user import CellTerm, EdgeTerm
 
-__all__ = ["AreaElasticity", "PerimeterElasticity", "LineTension", "EnergyTerm", "Local"]
+__all__ = ["AreaElasticity", "PerimeterElasticity", "LineTension", "EnergyTerm", "Local",
+           "CellTerm", "EdgeTerm"]
