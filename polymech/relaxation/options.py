@@ -26,7 +26,8 @@ class RelaxOptions:
     step_tol : float
         Convergence also needs the last Newton step below this × the mean edge length.
     max_iter : int
-        Newton iterations (accepted or not).
+        Newton iterations (accepted or not). Near the rigidity transition of a disordered
+        tissue (p0 ≈ 3.9) Newton needs several hundred (580 at 10³ cells, measured).
     first_order : {"auto", "fire", "none"}
         The first-order phase far from equilibrium: FIRE with T1/T2 checks every
         ``check_interval`` steps, handing over to Newton once the topology has settled.
@@ -76,7 +77,7 @@ class RelaxOptions:
     force_tol: float = tol.FORCE_TOL
     stress_tol: float = tol.STRESS_TOL
     step_tol: float = tol.STEP_TOL
-    max_iter: int = 300
+    max_iter: int = 1000
     first_order: str = "auto"
     fire_max_iter: int = 20000
     check_interval: int = 10
