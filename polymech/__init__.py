@@ -15,6 +15,7 @@ from . import generate, meanfield
 from .energy import AreaElasticity, CellTerm, EdgeTerm, LineTension, PerimeterElasticity
 from .errors import MeshError, ParameterError, PolymechError
 from .io import read_mesh, read_results, write_mesh, write_results
+from .io.export import export_vtk
 from .mesh import PolygonMesh
 from .model import Model
 from .relaxation import RelaxOptions, RelaxResult, relax
@@ -28,4 +29,5 @@ __all__ = [
     "affine_moduli", "finite_strain_moduli", "Moduli", "ModuliResult", "Status", "read_mesh",
     "write_mesh", "read_results", "write_results", "generate", "meanfield", "PolymechError",
     "MeshError", "ParameterError", "CellTerm", "EdgeTerm",
+    "export_vtk",
 ]

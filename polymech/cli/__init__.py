@@ -25,6 +25,10 @@ VERBS = {
     "moduli": "moduli",
     "meanfield": "meanfield",
     "check": "check",
+    "export": "export",
+    "render": "render",
+    "info": "info",
+    "plot": "plot",
 }
 
 EXIT_INTERRUPTED = 130

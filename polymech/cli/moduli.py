@@ -79,7 +79,7 @@ def run(args, argv):
                          method=args.method, eps=args.strain, scheme=args.scheme,
                          check=True if args.check else "auto", spectrum=args.spectrum)
     if args.output:
-        write_results(args.output, res, command=command_line(argv))
+        write_results(args.output, res, command=command_line(argv), input_mesh=mesh)
     if args.json:
         print_json(res.to_dict())
     else:
