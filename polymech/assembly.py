@@ -122,6 +122,8 @@ class Assembler:
     counts : dict
         Evaluations by order (``energy``, ``gradient``, ``hessian``): what a scene asked of
         the model (read by the tests of "nothing else is assembled").
+    term_calls : dict
+        Block evaluations per term name.
     """
 
     def __init__(self, topology, terms):
@@ -143,6 +145,7 @@ class Assembler:
         self._pattern = None
         self._cache = {}
         self.counts = {"energy": 0, "gradient": 0, "hessian": 0}
+        self.term_calls = {t.name: 0 for t in self.terms}
 
     # ------------------------------------------------------------------ pattern
     def _dofs(self, si, s, lo, hi):
@@ -241,12 +244,12 @@ class Assembler:
         return self._pattern[2]
 
     # ------------------------------------------------------------------ evaluation
-    @staticmethod
-    def _local(s, Y, ids, order) -> Local:
+    def _local(self, s, Y, ids, order) -> Local:
         out = Local(len(ids), s.m, order)
         block = Block(Y, ids)
         for t in s.terms:
             t.local(block, out, order)
+            self.term_calls[t.name] = self.term_calls.get(t.name, 0) + 1
         return out
 
     def energy(self, corners) -> float:
@@ -269,6 +272,7 @@ class Assembler:
                 dY = dY - dY.mean(axis=1, keepdims=True)
                 for t in s.terms:
                     d += float(t.change(Y, dY, s.ids[lo:hi]).sum())
+                    self.term_calls[t.name] = self.term_calls.get(t.name, 0) + 1
         return d
 
     def element_energies(self, corners, cells=None):

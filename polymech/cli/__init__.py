@@ -29,6 +29,7 @@ VERBS = {
     "render": "render",
     "info": "info",
     "plot": "plot",
+    "run": "run",
 }
 
 EXIT_INTERRUPTED = 130

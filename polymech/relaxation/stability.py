@@ -61,11 +61,16 @@ def check(state, ev, fz, zero_tol) -> Stability:
                                     float(np.mean(mesh.edge_lengths())))
     xi_zero = 1e-12 * np.sqrt(scale * max(float(np.abs(ev.d2E_de2).max()), 1e-300)
                               / max(mesh.n_vertices, 1))
-    ps = linalg.pinned_solve(H, ev.xi, state.fixed, fz, zero_tol=zero_tol, scale=scale,
+    # the solves H⁺Ξ are needed for the box Schur complement only; without box modes the
+    # check is the mode count (the moduli stage then solves what it is asked for)
+    B = ev.xi if state.relax_box else np.zeros((H.shape[0], 0))
+    ps = linalg.pinned_solve(H, B, state.fixed, fz, zero_tol=zero_tol, scale=scale,
                              zero_rhs=xi_zero)
+    if not state.relax_box:
+        ps.X = None
     n_neg = ps.modes.n_negative
     S, lowest = None, float("nan")
-    if mesh.periodic:
+    if mesh.periodic and ps.X is not None:
         S = ev.d2E_de2 - ev.xi.T @ ps.X
         S = 0.5 * (S + S.T)
         if state.relax_box and n_neg is not None:

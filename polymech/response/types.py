@@ -113,6 +113,7 @@ class ModuliResult:
     lowest_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
     smallest_nonzero_eigenvalue: float = float("nan")
     n_factorizations: int = 0
+    n_rhs: int = 0
     n_t2: int = 0
     t2_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
