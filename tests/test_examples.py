@@ -55,3 +55,16 @@ def test_user_terms_gallery_example_runs(capsys):
     out = capsys.readouterr().out
     assert "anisotropic tension" in out and "elongation penalty" in out
     assert "relaxed C agrees to" in out
+
+
+def test_seed_figures_example_fig4_dots_on_the_mean_field(tmp_path, capsys):
+    """Fig. 4 on a 4-cell hexagonal mesh: every dot within 1e-8 of the mean field."""
+    mod = _load("seed_figures")
+    assert mod.main(["--only", "fig4", "--nx", "2", "--ny", "2", "--shade", "3",
+                     "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("fig4:"))
+    rel = float(line.split("relaxed ")[1].split()[0])
+    aff = float(line.split("affine ")[1].split()[0])
+    assert rel <= 1e-8 and aff <= 1e-8
+    assert (tmp_path / "fig4.png").stat().st_size > 20000

@@ -295,7 +295,7 @@ def test_cli_export_and_info(stored, capsys):
     assert "status    ok" in text and "relaxed" in text and "sides" in text
 
 
-def test_cli_bad_input_exit_2_one_line(stored, tmp_path):
+def test_cli_bad_input_exit_2_one_line(stored, tmp_path, capsys, monkeypatch):
     folder, path, res, back = stored
     pm.write_mesh(back.input_mesh, tmp_path / "mesh.vtu")
     data = path.read_bytes()
@@ -318,13 +318,19 @@ def test_cli_bad_input_exit_2_one_line(stored, tmp_path):
         (["render", "mesh.vtu", "-o", "x.png"], "not a results file"),
         (["info", "nothere.h5"], "no such file"),
     ]
+    monkeypatch.chdir(tmp_path)
     try:
-        for args, msg in cases:
-            p = _cli(args, tmp_path)
-            assert p.returncode == 2, (args, p.stderr)
-            lines = p.stderr.strip().splitlines()
-            assert len(lines) == 1, (args, p.stderr)
-            assert msg in lines[0] and "Traceback" not in p.stderr, (args, lines)
+        for i, (args, msg) in enumerate(cases):
+            if i < 2:  # as a user meets it: a process, its exit status and stderr
+                p = _cli(args, tmp_path)
+                code, err = p.returncode, p.stderr
+            else:
+                code = main(args)
+                err = capsys.readouterr().err
+            assert code == 2, (args, err)
+            lines = err.strip().splitlines()
+            assert len(lines) == 1, (args, err)
+            assert msg in lines[0] and "Traceback" not in err, (args, lines)
     finally:
         os.chmod(ro, 0o700)
     assert not (tmp_path / "x.vtu").exists() and not (tmp_path / "x.png").exists()

@@ -269,3 +269,19 @@ def test_sweep_points_export_as_a_series(tmp_path):
     with pytest.raises(PolymechError, match="a .vtu holds one state"):
         pm.export_vtk(tmp_path / "sweep.h5", tmp_path / "one.vtu")
     pm.export_vtk(tmp_path / "sweep.h5", tmp_path / "one.vtu", point=1)
+
+
+def test_atomic_write_keeps_permissions(tmp_path):
+    """The temporary file is private (mkstemp); the result gets the umask's or the replaced
+    file's permissions."""
+    m = pm.generate.hexagonal(2, 2)
+    res = pm.compute_moduli(pm.Model.vertex_model(m, 3.0, 0.1), m)
+    old = os.umask(0o022)
+    try:
+        pm.write_results(tmp_path / "p.h5", res)
+        assert os.stat(tmp_path / "p.h5").st_mode & 0o777 == 0o644
+        os.chmod(tmp_path / "p.h5", 0o640)
+        pm.write_results(tmp_path / "p.h5", res)
+        assert os.stat(tmp_path / "p.h5").st_mode & 0o777 == 0o640
+    finally:
+        os.umask(old)

@@ -115,11 +115,22 @@ def atomic_path(path):
     try:
         yield tmp
         _fsync(tmp)
+        os.chmod(tmp, _mode_for(path))  # mkstemp's file is private (0600)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+
+
+def _mode_for(path) -> int:
+    """Permissions of the file replaced, or those a new file gets under the umask."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
 
 
 def _fsync(path):

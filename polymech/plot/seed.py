@@ -88,43 +88,43 @@ def fig3_data(p0s=FIG3_P0, rs=FIG3_R, nx=2, ny=2, n_line=200) -> dict:
 
 
 # ---------------------------------------------------------------------- Fig. 4
-def _tilt_for_perimeter(p0, nx=2, ny=2):
-    """Tilt T of the unit-area hexagonal lattice whose cells have perimeter p0 (p0 ≥ p*)."""
-    from scipy.optimize import brentq
-
+def _tilt_for_perimeter(p0, nx=2, ny=1):
+    """Tilt T ≥ 0 of the unit-area hexagonal lattice whose cells have perimeter p0 (p0 ≥ p*;
+    the perimeter grows monotonically with T): bisection to rounding."""
     from ..generate import tilted
 
     def f(T):
         return float(np.mean(tilted(nx, ny, T).cell_perimeters())) - p0
 
-    hi = 0.5
+    lo, hi = 0.0, 0.5
     while f(hi) < 0:
-        hi *= 2
+        lo, hi = hi, 2 * hi
         if hi > 1e3:
             raise PolymechError(f"no tilted lattice with perimeter {p0}")
-    return brentq(f, 0.0, hi, xtol=1e-14, rtol=1e-15)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def phi_interval(p0):
     """The angles φ of the compatible φ-family at p0 > p*: f(φ) = (2 + cos φ)/sin φ ≤ p0²/8,
-    an interval about 2π/3 (its ends, where both branches meet, slightly inside)."""
-    from scipy.optimize import brentq
+    an interval about 2π/3, nudged inside its ends (where both branches meet).
 
+    f(φ) = c ⇔ c sin φ − cos φ = 2 ⇔ √(c² + 1) sin(φ − α) = 2 with α = atan2(1, c)."""
     c = p0 * p0 / 8.0
     if c <= np.sqrt(3.0):
         return mf.PHI_HEX, mf.PHI_HEX
-
-    def g(phi):
-        return float(mf.f_phi(phi)) - c
-
-    eps = 1e-9
-    lo = brentq(g, eps, mf.PHI_HEX, xtol=1e-15)
-    hi = brentq(g, mf.PHI_HEX, np.pi - eps, xtol=1e-15)
+    alpha = np.arctan2(1.0, c)
+    beta = np.arcsin(2.0 / np.hypot(c, 1.0))
+    lo, hi = alpha + beta, alpha + np.pi - beta
     pad = 1e-9 * (hi - lo)
-    return lo + pad, hi - pad
+    return float(lo + pad), float(hi - pad)
 
 
-def compatible_meshes(p0, n_phi=24, nx=2, ny=2):
+def compatible_meshes(p0, n_phi=24, nx=2, ny=1):
     """Compatible (zero-energy: a = 1, p = p0) ground states at p0 > p*: φ-family lattices
     at ``n_phi`` angles over :func:`phi_interval`, both branches, and the tilted hexagonal
     lattice. A list of meshes."""
@@ -165,10 +165,12 @@ def constrained_range(p0, r, n_phi=24):
             for k, v in vals.items()}
 
 
-def fig4_data(mesh=None, p0s=FIG4_P0, r=0.1, n_line=300, n_phi=24, shade_p0=None) -> dict:
+def fig4_data(mesh=None, p0s=FIG4_P0, r=0.1, n_line=300, n_phi=24, shade_p0=None,
+              n_shade=12) -> dict:
     """G, K, Y, ν against p0 at rigidity ratio ``r``: relaxed and affine moduli of ``mesh``
     (default a 4 × 4 hexagonal lattice) relaxed at every p0 (dots), the mean field (lines)
-    and the range of constrained values over the compatible ground states (shading).
+    and the range of constrained values over the compatible ground states (shading, at
+    ``n_shade`` values of p0 > p*, ``n_phi`` angles per branch: :func:`constrained_range`).
 
     Returns
     -------
@@ -203,7 +205,7 @@ def fig4_data(mesh=None, p0s=FIG4_P0, r=0.1, n_line=300, n_phi=24, shade_p0=None
     dev_rel = max(_rel_dev(rel[k], getattr(ref, k)) for k in MODULI)
     dev_aff = max(_rel_dev(aff[k], getattr(ref, f"{k}_aff")) for k in MODULI)
     if shade_p0 is None:
-        shade_p0 = np.linspace(mf.P_STAR + 1e-3, max(4.7, p0s.max()), 12)
+        shade_p0 = np.linspace(mf.P_STAR + 1e-3, max(4.7, p0s.max()), n_shade)
     shade_p0 = np.asarray(shade_p0, dtype=float)
     shade = {k: np.full((len(shade_p0), 2), np.nan) for k in MODULI}
     for i, p0 in enumerate(shade_p0):
