@@ -37,16 +37,19 @@ def test_shipped_meshes_are_valid_and_match_their_generators():
         np.testing.assert_allclose(m.box, ref.box)
 
 
-def test_disordered_ensemble_example_runs(tmp_path, capsys):
-    mod = _load("disordered_ensemble")
-    assert mod.main(["--cells", "40", "--seeds", "2", "--p0", "3.2", "4.2", "--workers", "1",
-                     "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "G vanishes" in out
-    import json
+def test_disordered_ensemble_scene_runs(tmp_path):
+    """The shipped ensemble scene, shrunk (40 cells, 2 seeds, 2 values of p0): the same file
+    layout, CSV and mean ± SE table that ``polymech run`` writes for the README."""
+    from polymech.scene import parse_scene, run_scene
 
-    rows = json.loads((tmp_path / "ensemble.json").read_text())
-    assert len(rows) == 4 and all("G" in q for q in rows)
+    text = (ROOT / "examples" / "disordered_ensemble.toml").read_text()
+    text = text.replace("cells = 400", "cells = 40")
+    text = text.replace("p0 = [3.0, 3.5, 3.7, 3.75, 3.8, 3.85, 3.9, 3.95, 4.0]", "p0 = [3.2, 3.6]")
+    text = text.replace("seed = [1, 2, 3, 4, 5, 6, 7, 8]", "seed = [1, 2]")
+    res = run_scene(parse_scene(text, base=str(tmp_path)), workers=1, quiet=True)
+    assert res["n_points"] == 4 and res["computed"] == 4
+    assert "±" in res["table"] and (tmp_path / "disordered_ensemble.by_seed.csv").exists()
+    assert (tmp_path / "disordered_ensemble.png").exists()
 
 
 def test_user_terms_gallery_example_runs(capsys):
