@@ -1,14 +1,15 @@
-"""Time and memory of every stage of the core pipeline, hexagonal and Voronoi, 10^3–10^5 cells.
+"""Time and memory of every stage of the whole job on hexagonal meshes, 10^3 – 10^6 cells,
+and the scaling exponents α of time ∝ N^α (issue 10: the 10^6-cell mesh within 16 GiB).
 
-    python benchmarks/bench_pipeline.py [--sizes 1000 10000 100000] [--repeat 3]
-                                        [--solvers pardiso superlu]
+    python benchmarks/bench_pipeline.py [--sizes 1000 10000 100000 1000000] [--repeat 3]
+                                        [--solvers pardiso superlu] [--out FILE]
 
-Each (mesh, size, solver) runs in a fresh subprocess so that peak memory (max RSS) is its own.
-Stages: mesh generation; first assembly (builds the CSR pattern); one assembly (median of
-``--repeat``); ground state (Newton over vertices and box; Voronoi meshes relax with T1
-transitions, capped at 300 Newton iterations, 30 at 10^5 cells — the status column says how the
-relaxation ended, the algebra is timed either way); mode counting (two factorizations, H ± τI);
-the Schur solves. Printed as a table, with the solver ratio where more than one solver ran.
+Each (size, solver) runs in a fresh subprocess so that its peak memory (max RSS) is its own.
+Stages: generation; the first assembly (it builds the CSR pattern); energy + gradient and the
+Hessian assembly (medians of ``--repeat``); the ground state (vertices and box relax: Newton;
+the hexagonal start needs only the box and a few steps); one bare factorization of the final
+pinned Hessian (fresh analysis + numeric); the moduli stage after the relaxation (it reuses
+the relaxation's final factorization). α is fitted over the sizes run.
 """
 
 import argparse
@@ -19,118 +20,114 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 
-def one(kind, n, solver, repeat):
-    import numpy as np
 
+def one(n, solver, repeat):
     import polymech as pm
-    from polymech import solvers
-    from polymech.moduli import free_dofs
+    from polymech import linalg
 
-    out = {"kind": kind, "n": n, "solver": solver}
+    out = {"n": n, "solver": solver}
+    side = max(2, int(round(np.sqrt(n) / 2)) * 2)
     t = time.perf_counter()
-    if kind == "hexagonal":
-        side = max(2, int(round(np.sqrt(n) / 2)) * 2)
-        mesh = pm.generate.hexagonal(side, side)
-    else:
-        mesh = pm.generate.voronoi(n, seed=1)
+    mesh = pm.generate.hexagonal(side, side)
     out["cells"] = mesh.n_cells
     out["generate"] = time.perf_counter() - t
     model = pm.Model.vertex_model(mesh, 3.0, 0.1)
+    asm = model.assembler
+    Y = mesh.corner_positions()
     t = time.perf_counter()
-    model.evaluate(mesh)
+    asm.evaluate(Y, order=2, mixed=True)
     out["assembly_first"] = time.perf_counter() - t
-    ts = []
+    t1, t2 = [], []
     for _ in range(repeat):
         t = time.perf_counter()
-        model.evaluate(mesh)
-        ts.append(time.perf_counter() - t)
-    out["assembly"] = statistics.median(ts)
+        asm.evaluate(Y, order=1, mixed=False)
+        t1.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        asm.evaluate(Y, order=2, mixed=False)
+        t2.append(time.perf_counter() - t)
+    out["energy_gradient"], out["hessian"] = statistics.median(t1), statistics.median(t2)
     t = time.perf_counter()
-    opts = dict(solver=solver)
-    if kind == "voronoi":
-        # with T1 transitions a Voronoi tissue relaxes to a true minimum, in a few hundred
-        # Newton steps; the 10^5-cell run is capped (its status column says how it ended)
-        opts["max_iter"] = 300 if n <= 10000 else 30
-    r = pm.relax(model, mesh, **opts)
-    out["ground_state"] = time.perf_counter() - t
-    out["newton_iter"] = r.n_iter
-    out["relax_status"] = r.status
-    out["n_t1"] = r.n_t1
-    state = r.mesh
-    model = r.model  # T1 swaps change the topology
-    ev = model.evaluate(state)
-    fr = free_dofs(state)
-    H = ev.hessian[fr][:, fr].tocsr()
-    out["dofs"] = H.shape[0]
-    out["nnz"] = H.nnz
-    fz = solvers.Factorizer(solver)
+    rr = pm.relax(model, mesh, solver=solver)
+    out["relax"] = time.perf_counter() - t
+    out["relax_status"] = str(rr.status)
+    out["newton_iter"] = rr.n_iter
     t = time.perf_counter()
-    mc = solvers.count_modes(H, 1e-8, fz)
+    res = pm.schur_moduli(rr.model, rr.mesh, solver=solver, reuse=rr.linear)
+    out["moduli"] = time.perf_counter() - t
+    out["G"], out["K"] = res.relaxed.G, res.relaxed.K
+    ev = rr.model.evaluate(rr.mesh, order=2, mixed=False)
+    H = linalg.constrain(ev.hessian, [0, 1], linalg.diag_scale(ev.hessian))
+    out["dofs"], out["nnz"] = H.shape[0], H.nnz
+    fz = linalg.Factorizer(solver)
+    t = time.perf_counter()
+    fz.factorize(linalg.add_diagonal(H, 1e-8 * linalg.diag_scale(H)))
     out["factorization"] = time.perf_counter() - t
-    t = time.perf_counter()
-    X, rep = solvers.pinv_solve(H, ev.xi[fr], mc.factor_plus, mc.tau,
-                                singular=bool(mc.n_zero) if mc.n_zero is not None else True)
-    out["solves"] = time.perf_counter() - t
-    out["zero_modes"] = mc.n_zero
-    A = state.area()
-    C = ev.d2E_de2 / A - (ev.xi[fr].T @ X) / A
-    out["G"] = float(pm.Moduli.from_C(C).G)
+    fz.close()
     out["peak_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return out
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", type=int, nargs="*", default=[1000, 10000, 100000])
-    ap.add_argument("--kinds", nargs="*", default=["hexagonal", "voronoi"])
+def alpha(rows, key):
+    x = np.log([r["cells"] for r in rows])
+    y = np.log([max(r[key], 1e-9) for r in rows])
+    return float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="*", default=[1000, 10000, 100000, 1000000])
     ap.add_argument("--solvers", nargs="*", default=None)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--one", nargs=3, metavar=("KIND", "N", "SOLVER"), help=argparse.SUPPRESS)
-    args = ap.parse_args()
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--one", nargs=2, metavar=("N", "SOLVER"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(one(args.one[0], int(args.one[1]), args.one[2], args.repeat)))
-        return
-    from polymech.solvers import available_backends
+        print(json.dumps(one(int(args.one[0]), args.one[1], args.repeat)))
+        return 0
+    from polymech.linalg import available_backends
 
     solvers = args.solvers or [b for b in available_backends() if b != "dense"][:1]
     rows = []
-    for kind in args.kinds:
+    for s in solvers:
         for n in args.sizes:
-            for s in solvers:
-                p = subprocess.run([sys.executable, __file__, "--one", kind, str(n), s,
-                                    "--repeat", str(args.repeat)], capture_output=True,
-                                   text=True)
-                if p.returncode != 0:
-                    print(f"{kind} {n} {s}: failed\n{p.stderr[-2000:]}", file=sys.stderr)
-                    continue
-                rows.append(json.loads(p.stdout.strip().splitlines()[-1]))
-                r = rows[-1]
-                print(f"  done {kind} {r['cells']} {s}", file=sys.stderr)
-    cols = ["kind", "cells", "solver", "dofs", "generate", "assembly_first", "assembly",
-            "ground_state", "newton_iter", "relax_status", "factorization", "solves",
-            "zero_modes", "peak_MiB"]
-    fmt = {"generate": "{:.2f}", "assembly_first": "{:.2f}", "assembly": "{:.3f}",
-           "ground_state": "{:.2f}", "factorization": "{:.3f}", "solves": "{:.3f}",
-           "peak_MiB": "{:.0f}"}
-    head = " | ".join(f"{c:>14}" for c in cols)
-    print(head)
-    print("-" * len(head))
-    for r in rows:
-        print(" | ".join(f"{fmt.get(c, '{}').format(r[c]):>14}" for c in cols))
-    print("times in seconds (assembly: median of --repeat); peak_MiB = max RSS of the run")
-    if len(solvers) > 1:
-        base = solvers[0]
-        for r in rows:
-            if r["solver"] == base:
+            p = subprocess.run([sys.executable, __file__, "--one", str(n), s, "--repeat",
+                                str(args.repeat)], capture_output=True, text=True)
+            if p.returncode != 0:
+                print(f"{n} {s}: failed\n{p.stderr[-1500:]}", file=sys.stderr)
                 continue
-            ref = next((q for q in rows if q["solver"] == base and q["kind"] == r["kind"]
-                        and q["cells"] == r["cells"]), None)
-            if ref:
-                print(f"{r['kind']:>10} {r['cells']:>7} cells: factorization {r['solver']} / "
-                      f"{base} = {r['factorization'] / ref['factorization']:.1f}x, "
-                      f"ground state {r['ground_state'] / ref['ground_state']:.1f}x")
+            rows.append(json.loads(p.stdout.strip().splitlines()[-1]))
+            print(f"  done {rows[-1]['cells']} cells, {s}", file=sys.stderr, flush=True)
+    cols = ["cells", "solver", "dofs", "generate", "assembly_first", "energy_gradient",
+            "hessian", "relax", "newton_iter", "relax_status", "factorization", "moduli",
+            "peak_MiB"]
+    fmt = {"generate": "{:.2f}", "assembly_first": "{:.2f}", "energy_gradient": "{:.4f}",
+           "hessian": "{:.4f}", "relax": "{:.2f}", "factorization": "{:.3f}",
+           "moduli": "{:.3f}", "peak_MiB": "{:.0f}"}
+    lines = [" | ".join(f"{c:>15}" for c in cols)]
+    lines.append("-" * len(lines[0]))
+    for r in rows:
+        lines.append(" | ".join(f"{fmt.get(c, '{}').format(r[c]):>15}" for c in cols))
+    lines.append("times in seconds (energy_gradient, hessian: medians of --repeat); "
+                 "peak_MiB = max RSS of the process")
+    for s in solvers:
+        rs = [r for r in rows if r["solver"] == s]
+        if len(rs) > 1:
+            lines.append(f"{s}: alpha (time ∝ N^alpha) assembly {alpha(rs, 'hessian'):.2f}, "
+                         f"energy+gradient {alpha(rs, 'energy_gradient'):.2f}, factorization "
+                         f"{alpha(rs, 'factorization'):.2f}, relax {alpha(rs, 'relax'):.2f}, "
+                         f"generate {alpha(rs, 'generate'):.2f}")
+        for r in rs:
+            lines.append(f"{s} {r['cells']:>8}: hessian / (energy+gradient) = "
+                         f"{r['hessian'] / r['energy_gradient']:.2f}, moduli / factorization = "
+                         f"{r['moduli'] / r['factorization']:.2f}")
+    print("\n".join(lines))
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write("\n".join(lines) + "\n" + json.dumps(rows) + "\n")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -28,8 +28,8 @@ import numpy as np
 
 import polymech as pm
 from polymech import meanfield as mf
-from polymech import solvers
-from polymech.strain import finite_strain_moduli
+from polymech import linalg as solvers
+from polymech.response import finite_strain_moduli
 
 KEYS = ("G", "K", "Y", "nu")
 
