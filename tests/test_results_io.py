@@ -245,7 +245,7 @@ def test_sweep_points_export_as_a_series(tmp_path):
     m = pm.generate.hexagonal(2, 2)
     results = []
     with h5py.File(tmp_path / "sweep.h5", "w") as f:
-        f.attrs["schema"] = "polymech-results"
+        f.attrs["schema"] = "polymech-sweep"  # as `polymech run` writes it (scene/sweep.py)
         f.attrs["schema_version"] = 1
         for k, p0 in enumerate((3.0, 3.4)):
             res = pm.compute_moduli(pm.Model.vertex_model(m, p0, 0.1), m)
@@ -269,6 +269,9 @@ def test_sweep_points_export_as_a_series(tmp_path):
     with pytest.raises(PolymechError, match="a .vtu holds one state"):
         pm.export_vtk(tmp_path / "sweep.h5", tmp_path / "one.vtu")
     pm.export_vtk(tmp_path / "sweep.h5", tmp_path / "one.vtu", point=1)
+    from polymech.cli import main
+
+    assert main(["info", str(tmp_path / "sweep.h5"), "--json"]) == 0
 
 
 def test_atomic_write_keeps_permissions(tmp_path):

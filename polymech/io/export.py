@@ -109,7 +109,7 @@ def load_results(src, point=None):
 
 
 def _load_path(path, point):
-    from .results import SCHEMA, read_points, read_results
+    from .results import SCHEMA, SCHEMAS, read_points, read_results
 
     if not os.path.exists(path):
         raise PolymechError(f"{path}: no such file")
@@ -130,9 +130,10 @@ def _load_path(path, point):
     except OSError:
         raise PolymechError(f"{path}: not a readable HDF5 file (truncated or not HDF5)") \
             from None
-    if schema != SCHEMA:
+    if schema not in SCHEMAS:
         raise PolymechError(f"{path}: not a polymech results file (a mesh or other HDF5 "
                             "file); export takes the results of `polymech moduli -o`")
+    sweep = sweep or schema != SCHEMA
     if not sweep:
         return [("0", read_results(path))]
     pts = read_points(path)

@@ -53,6 +53,10 @@ log = logging.getLogger(__name__)
 
 SCHEMA = "polymech-results"
 SCHEMA_VERSION = 1
+#: root schema of a sweep file (``polymech run``; polymech.scene.sweep): ``/points/<k>/``
+#: groups, each laid out by :func:`write_result_group`
+SWEEP_SCHEMA = "polymech-sweep"
+SCHEMAS = (SCHEMA, SWEEP_SCHEMA)
 
 
 # ---------------------------------------------------------------------- small helpers
@@ -365,12 +369,12 @@ def read_mesh_group(g, cell_data=None) -> PolygonMesh:
 
 
 def is_results_file(path) -> bool:
-    """True when ``path`` is an HDF5 file with the polymech results schema attribute."""
+    """True when ``path`` is an HDF5 file with the polymech results (or sweep) schema."""
     import h5py
 
     try:
         with h5py.File(os.fspath(path), "r") as f:
-            return _py(f.attrs.get("schema")) == SCHEMA
+            return _py(f.attrs.get("schema")) in SCHEMAS
     except (OSError, ValueError):
         return False
 
@@ -393,13 +397,15 @@ def read_results(path):
     except OSError as exc:
         raise PolymechError(f"{path}: not a readable HDF5 file ({_short(exc)})") from None
     with f:
-        if _py(f.attrs.get("schema")) != SCHEMA:
+        schema = _py(f.attrs.get("schema"))
+        if schema == SWEEP_SCHEMA or (schema == SCHEMA and "mesh" not in f and "points" in f):
+            n = len(f["points"]) if "points" in f else 0
+            raise PolymechError(f"{path}: a sweep file ({n} points); read its points with "
+                                "polymech.io.results.read_points")
+        if schema != SCHEMA:
             raise PolymechError(f"{path}: not a polymech results file (schema attribute "
-                                f"{_py(f.attrs.get('schema'))!r})")
+                                f"{schema!r})")
         if "mesh" not in f:
-            if "points" in f:
-                raise PolymechError(f"{path}: a sweep file ({len(f['points'])} points); read "
-                                    "its points with polymech.io.results.read_points")
             raise PolymechError(f"{path}: results file has no /mesh group")
         return _guarded(path, read_result_group, f)
 
@@ -415,7 +421,7 @@ def read_points(path) -> dict:
     except OSError as exc:
         raise PolymechError(f"{path}: not a readable HDF5 file ({_short(exc)})") from None
     with f:
-        if _py(f.attrs.get("schema")) != SCHEMA:
+        if _py(f.attrs.get("schema")) not in SCHEMAS:
             raise PolymechError(f"{path}: not a polymech results file")
         if "points" not in f:
             return {0: _guarded(path, read_result_group, f)}
