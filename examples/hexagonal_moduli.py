@@ -43,7 +43,7 @@ def main(argv=None):
         model = pm.Model.vertex_model(mesh, p0, args.r)
         res = pm.compute_moduli(model, mesh)
         m = mf.mean_field(p0, args.r)
-        pm.write_results(out / f"p0_{p0:g}.h5", res, model, command=" ".join(sys.argv))
+        pm.write_results(out / f"p0_{p0:g}.h5", res, command=" ".join(sys.argv))
         dev = 0.0
         if res.ok:
             for k in ("G", "K", "Y", "nu"):
