@@ -3,6 +3,7 @@ every few seconds (rewritten in place on a terminal, appended otherwise)."""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -15,11 +16,14 @@ class RelaxProgress:
     stream : file
         Default stderr.
     delay, every : float
-        Seconds before the first line, and between lines.
+        Seconds before the first line (default 3, or ``POLYMECH_PROGRESS_DELAY``), and between
+        lines.
     """
 
-    def __init__(self, stream=None, delay=3.0, every=2.0):
+    def __init__(self, stream=None, delay=None, every=2.0):
         self.stream = stream or sys.stderr
+        if delay is None:  # POLYMECH_PROGRESS_DELAY (seconds) overrides the default 3
+            delay = float(os.environ.get("POLYMECH_PROGRESS_DELAY", "3"))
         self.delay, self.every = delay, every
         self.t0 = time.perf_counter()
         self.last = None
