@@ -12,20 +12,9 @@ and bands, which the accumulator turns into dense blocks once for all terms. Eve
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from ..errors import ParameterError
-
-
-_INCIDENCE = {}
-
-
-def _side_incidence(m):
-    """(m, m) matrix D[c, i] = +1 if corner c = i+1, −1 if c = i (side i of an m-gon)."""
-    D = _INCIDENCE.get(m)
-    if D is None:
-        D = np.roll(np.eye(m), 1, axis=0) - np.eye(m)
-        _INCIDENCE[m] = D
-    return D
 
 
 class Local:
@@ -66,7 +55,12 @@ class Local:
         """Hessian += Σ_i coef_i w_i w_iᵀ, w_i = normal_i at corner i+1 and −normal_i at
         corner i (cyclic); ``coef`` (n, m), ``normal`` (n, m, 2)."""
         n, m = self.n, self.m
-        W = _side_incidence(m)[None, :, None, :] * np.swapaxes(normal, 1, 2)[:, None, :, :]
+        W = np.zeros((n, m, 2, m))  # W[:, c, a, i]: side i's vector at corner c
+        s = W.strides
+        st = (s[0], s[1] + s[3], s[2])
+        as_strided(W, shape=(n, m, 2), strides=st)[...] = -normal  # corner i
+        as_strided(W[:, 1:], shape=(n, m - 1, 2), strides=st)[...] = normal[:, :-1]  # i+1
+        W[:, 0, :, m - 1] = normal[:, m - 1]  # the last side ends at corner 0
         self._cols.append(W.reshape(n, 2 * m, m))
         self._coefs.append(np.asarray(coef, dtype=float).reshape(n, m))
 
