@@ -21,6 +21,7 @@ from .model import Model
 from .relaxation import RelaxOptions, RelaxResult, relax
 from .response import (Moduli, ModuliResult, affine_moduli, compute_moduli,
                        finite_strain_moduli, schur_moduli)
+from .response.rheology import RheologyResult, rheology
 from .status import Status
 
 __all__ = [
@@ -29,5 +30,5 @@ __all__ = [
     "affine_moduli", "finite_strain_moduli", "Moduli", "ModuliResult", "Status", "read_mesh",
     "write_mesh", "read_results", "write_results", "generate", "meanfield", "PolymechError",
     "MeshError", "ParameterError", "CellTerm", "EdgeTerm",
-    "export_vtk",
+    "export_vtk", "rheology", "RheologyResult",
 ]

@@ -74,3 +74,29 @@ USER_TERM_TRANSLATION_RTOL = 1e-8
 #: energy changes of user terms by Gauss–Legendre quadrature of the directional derivative for
 #: steps up to this × the element's shortest side, by direct difference beyond
 USER_TERM_CHANGE_STEP = 0.1
+
+# ---------------------------------------------------------------- viscoelastic response (§7)
+#: fast (reduced) route: target relative error ‖ΔC*(ω)‖_F / ‖C*(ω)‖_F at every frequency
+RHEOLOGY_TOL = 1e-8
+#: fast route: largest reduced basis (vectors) before it gives up (flagged ``not_converged``)
+RHEOLOGY_MAX_BASIS = 1500
+#: a Krylov direction whose norm after orthogonalization falls below this × its norm before
+#: is dropped (deflation)
+RHEOLOGY_DEFLATION = 1e-12
+#: exact route: refine each solve until the relative residual reaches this (or stagnates)
+RHEOLOGY_EXACT_RTOL = 1e-14
+#: default frequency grid of the command line (ω in units of K A0 / ζ)
+RHEOLOGY_OMEGA_MIN = 1e-4
+RHEOLOGY_OMEGA_MAX = 1e4
+RHEOLOGY_N_OMEGA = 81
+#: time-domain protocol: strain amplitude (its non-linear error is O(amplitude²) relative)
+TIME_DOMAIN_AMPLITUDE = 1e-5
+#: time-domain protocol: time steps per period, periods of the smooth amplitude ramp, of
+#: settling and of measurement
+TIME_DOMAIN_STEPS = 64
+TIME_DOMAIN_RAMP = 4
+TIME_DOMAIN_SETTLE = 4
+TIME_DOMAIN_MEASURE = 2
+#: time-domain protocol: chord Newton iterations of a step stop when the (estimated) remaining
+#: change of u is below this × the amplitude × the mean edge length
+TIME_DOMAIN_RTOL = 1e-9

@@ -30,6 +30,7 @@ VERBS = {
     "info": "info",
     "plot": "plot",
     "run": "run",
+    "rheology": "rheology",
 }
 
 EXIT_INTERRUPTED = 130
