@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import EXIT_OK, print_json
-from .inputs import add_input_arguments, read_input
+from .inputs import add_input_arguments, input_notes, read_input
 
 
 def add_parser(sub):
@@ -22,10 +22,13 @@ def run(args, argv):
             "periodic": mesh.periodic,
             "sides": {int(k): int(v) for k, v in zip(*np.unique(mesh.topology.sides,
                                                                 return_counts=True))},
-            "area": mesh.area(), "cell_data": sorted(mesh.cell_data)}
+            "area": mesh.area(), "cell_data": sorted(mesh.cell_data),
+            "notes": input_notes(args)}
     if args.json:
         print_json(info)
     else:
         print(f"{args.mesh}: valid, {mesh.n_cells} cells, {mesh.n_vertices} vertices, "
               f"{'periodic' if mesh.periodic else 'open'}, area {mesh.area():.6g}")
+        for note in info["notes"]:
+            print(f"  {note}")
     return EXIT_OK

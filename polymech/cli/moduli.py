@@ -9,7 +9,7 @@ import numpy as np
 from .. import tolerances as tol
 from ..linalg import SOLVER_NAMES
 from .common import EXIT_FLAGGED, EXIT_OK, check_output, command_line, fmt, number, print_json
-from .inputs import add_input_arguments, read_input
+from .inputs import add_input_arguments, annotate, read_input
 from .model_args import add_model_arguments, build_model
 
 
@@ -51,6 +51,9 @@ def add_parser(sub):
                    default=tol.FORCE_TOL, help="convergence: largest vertex force")
     m.add_argument("--max-iter", type=int, default=None,
                    help="relaxation iteration budget (default: scales with the mesh)")
+    m.add_argument("--bulk-rows", type=int, default=None, metavar="K",
+                   help="open patch: also the bulk estimate from the cells at least K rows "
+                        "from the boundary (polymech.response.bulk)")
     m.add_argument("-o", "--output", help="write the HDF5 results file (.h5)")
     m.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     m.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
@@ -78,12 +81,23 @@ def run(args, argv):
                          solver=args.solver, zero_tol=args.zero_tol, relax_options=ropt,
                          method=args.method, eps=args.strain, scheme=args.scheme,
                          check=True if args.check else "auto", spectrum=args.spectrum)
+    annotate(res, args)
+    bulk = None
+    if args.bulk_rows is not None:
+        from ..response.bulk import interior_moduli
+
+        bulk = interior_moduli(res, args.bulk_rows)
     if args.output:
         write_results(args.output, res, command=command_line(argv), input_mesh=mesh)
     if args.json:
-        print_json(res.to_dict())
+        print_json(dict(res.to_dict(), **({"bulk": bulk.to_dict()} if bulk else {})))
     else:
         print_moduli(res)
+        if bulk is not None:
+            m = bulk.moduli
+            print(f"{'bulk':10}" + "".join(f"{fmt(v, '14.8g', 'undefined'):>14}"
+                                           for v in (m.G, m.K, m.Y, m.nu, m.G_xy))
+                  + f"   ({len(bulk.cells)} cells >= {bulk.rows} rows in)")
     if not res.ok:
         print(f"polymech: {res.status}: {res.message}", file=sys.stderr)
         return EXIT_FLAGGED

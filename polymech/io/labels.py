@@ -1,22 +1,23 @@
-"""Label images (segmentations) → polygon meshes.
+"""Segmentation images (label or membrane images) → polygon meshes.
 
-A 2D integer label image (Cellpose, EpySeg, Tissue Analyzer, ...; ``.npy``, ``.png``, ``.tif``)
-becomes a tissue patch:
+:func:`image_to_mesh` takes a 2D image of any common style — touching labels (Cellpose,
+StarDist, a watershed), labels with background lines 1–3 px wide between cells
+(watershed-with-lines), a binary membrane / skeleton image (Tissue Analyzer, EpySeg), a tissue
+surrounded by background — and returns an open tissue patch:
 
-* junctions are the pixel corners where three or more labels meet (the image border counts as
-  background); junctions closer than ``merge_tol`` pixels are merged (a four-fold junction is
-  often drawn as two three-fold ones a pixel apart);
-* each cell is the polygon of its junctions, ordered counter-clockwise by angle about the
-  cell's centroid (epithelial cells are star-shaped about it; a cell that is not is caught by
-  the validator as self-intersecting), so every pair of neighbouring cells is joined by one
-  straight edge between two junctions;
-* the background label is the open boundary: a cell's side along it is the straight segment
-  between its two junctions there.
+1. the image becomes touching labels with the outside marked (lines and membrane pixels go to
+   the nearest cell; :mod:`polymech.io.segmentation`);
+2. every cell is cleaned into one 4-connected region without holes (islands and holes merged,
+   fragments and tiny cells merged into a neighbour, corner-only contacts broken, border cells
+   dropped on request), each change counted in the notes;
+3. the crack graph of the clean image gives the mesh (:mod:`polymech.io.cracks`): junctions
+   where three or more regions meet, one edge per pair of neighbours (or ``edge_points`` more
+   points along it), consistently counter-clockwise cells, the outside as the open boundary.
 
-Everything is vectorized over pixels and junctions; cells with fewer than three junctions
-(islands inside one other cell, slivers) cannot be polygons and are reported, not kept silently.
-Coordinates are in pixels, x along columns and y *up* (y = H − row), so that counter-clockwise
-means counter-clockwise on screen.
+Units: pixels (× ``pixel_size`` when given), x along columns, y up. The mesh carries cell data
+``label`` (the cell's label in the image; membrane images: the region number) and
+``pixel_area``. :func:`read_label_image` reads ``.npy``, ``.png`` (8/16 bit) and ``.tif``
+(8/16/32 bit, one page) images.
 """
 
 from __future__ import annotations
@@ -27,13 +28,22 @@ import os
 import numpy as np
 
 from ..errors import MeshError
-from ..mesh import PolygonMesh
+from . import segmentation as seg
+from .cracks import cells_to_mesh
 
 log = logging.getLogger(__name__)
 
+#: image suffixes read as segmentations
+IMAGE_EXT = (".npy", ".png", ".tif", ".tiff")
+#: times the hole-filling / meshing loop may repeat
+_MESH_PASSES = 4
+
 
 def read_label_image(path) -> np.ndarray:
-    """Load a 2D integer label image from .npy, .png or .tif (via imageio / tifffile)."""
+    """Load a 2D segmentation image (``.npy``, ``.png``, ``.tif``/``.tiff``) as an array.
+
+    Returns the stored array unchanged (any integer or float dtype, maybe with channels);
+    :func:`image_to_mesh` checks and converts it."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if not os.path.exists(path):
@@ -49,97 +59,150 @@ def read_label_image(path) -> np.ndarray:
             import imageio.v3 as iio
 
             img = iio.imread(path)
+    except ImportError as exc:  # pragma: no cover - both are core dependencies
+        raise MeshError(f"{path}: reading {ext} images needs {exc.name} (pip install "
+                        f"{exc.name})") from None
     except Exception as exc:
-        raise MeshError(f"{path}: not a readable label image ({exc})") from None
-    return np.asarray(img)
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise MeshError(f"{path}: not a readable image ({msg})") from None
+    img = np.asarray(img)
+    if img.dtype == object:
+        raise MeshError(f"{path}: not an image array")
+    return img
 
 
-def labels_to_mesh(labels, background=0, merge_tol=1.5, min_junctions=3,
-                   pixel_size=1.0) -> tuple[PolygonMesh, dict]:
-    """Polygon mesh of a label image.
+def image_to_mesh(image, *, style="auto", background=0, membrane_value=None, edge_points=0,
+                  merge_tol=0.0, min_area=None, drop_border=False, line_width=seg.MAX_LINE_WIDTH,
+                  pixel_size=1.0, name="image"):
+    """Polygon mesh (an open patch) of a segmentation image; see the module docstring.
 
     Parameters
     ----------
-    labels : int array (H, W)
+    image : array (H, W)
+        Integer labels (any integer dtype), or two values (a membrane image).
+    style : {"auto", "labels", "membrane"}
+        ``auto``: an image with exactly two values is a membrane image, else labels.
     background : int
-        Label of the outside (also assumed beyond the image border).
+        Label of the background (label images): lines between cells, and the outside.
+    membrane_value : int, optional
+        The membrane's value in a membrane image (default: guessed, the thin one).
+    edge_points : int
+        Points along each cell–cell boundary besides its two junctions (0: straight edges).
     merge_tol : float
-        Junctions closer than this (pixels) are merged.
+        Junctions closer than this (pixels, along their shared boundary) are merged.
+    min_area : float, optional
+        Cells smaller than this (pixels) are merged into a neighbour (default: 5 % of the
+        median cell area, at least 6 pixels).
+    drop_border : bool
+        Drop the cells cut by the image border (else their cut is open boundary).
+    line_width : int
+        Widest background line / membrane (pixels) between two cells.
     pixel_size : float
-        Length of a pixel (the mesh is scaled by it).
+        Length of one pixel; the mesh is scaled by it.
 
     Returns
     -------
     mesh : PolygonMesh
-        Open patch; cell data ``label`` holds each cell's label.
+        Validated open patch; cell data ``label``, ``pixel_area``.
     info : dict
-        ``dropped``: labels that could not become polygons; ``n_junctions``.
+        ``style``, ``n_cells``, ``n_labels`` (distinct labels kept), ``dropped`` (labels of
+        the image that are not cells of the mesh), ``notes`` (list of str: every change made),
+        ``n_junctions``, ``membrane_value`` (membrane images), ``pixel_size``,
+        ``mean_area_px`` (mean cell area in pixels²).
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
+    if style not in seg.STYLES:
+        raise MeshError(f"unknown image style {style!r} (choose from {', '.join(seg.STYLES)})")
+    if not (np.isfinite(pixel_size) and pixel_size > 0):
+        raise MeshError(f"the pixel size must be positive, got {pixel_size}")
+    edge_points = int(edge_points)
+    if edge_points < 0:
+        raise MeshError(f"edge points must be >= 0, got {edge_points}")
+    img = seg.as_label_array(image, name)
+    if style == "auto":
+        style = seg.guess_style(img)
+    notes = []
+    info = {"style": style, "pixel_size": float(pixel_size)}
+    if style == "membrane":
+        cells0, mv, n0 = seg.membrane_to_cells(img, membrane_value, line_width)
+        info["membrane_value"] = int(mv)
+        notes += n0
+        present = None
+    else:
+        if membrane_value is not None:
+            raise MeshError("a membrane value applies to membrane images (two values), not to "
+                            "label images")
+        cells0, nline = seg.fill_lines(img, background, line_width)
+        if nline:
+            notes.append(f"{nline} background line pixel(s) between cells given to the "
+                         "nearest cell")
+        present = np.unique(img[img != background])
+    cells, labels, n1 = seg.clean_cells(cells0, min_area=min_area, drop_border=drop_border)
+    notes += n1
+    for _ in range(_MESH_PASSES):
+        if int(cells.max()) < 1:
+            raise MeshError(f"{name} has a single cell (no junction where three regions "
+                            "meet): nothing to mesh")
+        mesh, minfo = cells_to_mesh(cells, edge_points=edge_points, merge_tol=merge_tol,
+                                    labels=labels, pixel_size=pixel_size)
+        if mesh is not None:
+            break
+        filled = _fill_holes(cells, minfo["holes"])
+        notes.append(f"{filled} region(s) inside {len(minfo['holes'])} ring-shaped cell(s) "
+                     "merged into them")
+        cells, labels, n2 = seg.clean_cells(np.where(cells >= 0, labels[np.maximum(cells, 0)],
+                                                     -1), min_area=min_area)
+    else:
+        raise MeshError(f"{name}: cells enclose other cells even after filling their holes")
+    try:
+        mesh.validate()
+    except MeshError as exc:
+        raise MeshError(f"{name}: the segmentation does not give a valid mesh ({exc}); "
+                        "try --edge-points 2") from None
+    if present is not None:
+        info["dropped"] = sorted(set(present.tolist()) - set(labels.tolist()))
+    else:
+        info["dropped"] = []
+    info.update(n_cells=int(mesh.n_cells), n_labels=int(len(np.unique(labels))),
+                n_junctions=int(minfo["n_junctions"]),
+                n_merged_junctions=int(minfo["n_merged_junctions"]),
+                n_refined_edges=int(minfo["n_refined"]),
+                mean_area_px=float(np.mean(mesh.cell_data["pixel_area"])), notes=notes)
+    for n in notes:
+        log.info("%s: %s", name, n)
+    return mesh, info
 
-    L = np.asarray(labels)
-    if L.ndim == 3 and L.shape[-1] in (3, 4):
-        raise MeshError("label image has colour channels: expected one integer label per pixel")
-    if L.ndim != 2:
-        raise MeshError(f"label image must be 2D, got shape {L.shape}")
-    if not np.issubdtype(L.dtype, np.integer):
-        if np.issubdtype(L.dtype, np.floating) and np.all(np.mod(L, 1) == 0):
-            L = L.astype(np.int64)
-        else:
-            raise MeshError(f"label image must hold integer labels, got dtype {L.dtype}")
-    H, W = L.shape
-    P = np.full((H + 2, W + 2), background, dtype=np.int64)
-    P[1:-1, 1:-1] = L
-    # the four pixels around every lattice corner (i, j), i in 0..H, j in 0..W
-    q = np.stack([P[:-1, :-1], P[:-1, 1:], P[1:, :-1], P[1:, 1:]], axis=-1)  # (H+1, W+1, 4)
-    qs = np.sort(q, axis=-1)
-    distinct = 1 + (np.diff(qs, axis=-1) != 0).sum(axis=-1)
-    ji, jj = np.nonzero(distinct >= 3)
-    if len(ji) == 0:
-        raise MeshError("the label image has no junction where three labels meet")
-    jl = qs[ji, jj]  # (J, 4) labels around each junction (sorted, with repeats)
-    xy = np.column_stack([jj.astype(float), (H - ji).astype(float)])
-    # merge nearby junctions
-    pairs = cKDTree(xy).query_pairs(merge_tol, output_type="ndarray")
-    n = len(xy)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    ncomp, comp = connected_components(g, directed=False)
-    cnt = np.bincount(comp, minlength=ncomp)
-    pos = np.column_stack([np.bincount(comp, xy[:, 0], ncomp),
-                           np.bincount(comp, xy[:, 1], ncomp)]) / cnt[:, None]
-    # (junction, label) incidences, unique
-    inc_j = np.repeat(comp, 4)
-    inc_l = jl.ravel()
-    key = np.unique(np.stack([inc_l, inc_j], axis=1), axis=0)
-    key = key[key[:, 0] != background]
-    lab, jun = key[:, 0], key[:, 1]
-    # centroid of every label from its pixels (y up)
-    rows, cols = np.nonzero(L != background)
-    lv = L[rows, cols]
-    ulab, inv = np.unique(lv, return_inverse=True)
-    cx = np.bincount(inv, cols + 0.5) / np.bincount(inv)
-    cy = np.bincount(inv, H - rows - 0.5) / np.bincount(inv)
-    li = np.searchsorted(ulab, lab)
-    ang = np.arctan2(pos[jun, 1] - cy[li], pos[jun, 0] - cx[li])
-    order = np.lexsort((ang, lab))
-    lab, jun = lab[order], jun[order]
-    cut = np.flatnonzero(np.diff(lab)) + 1
-    starts = np.concatenate([[0], cut])
-    sizes = np.diff(np.concatenate([starts, [len(lab)]]))
-    keep = sizes >= min_junctions
-    dropped = sorted(set(ulab.tolist()) - set(lab[starts[keep]].tolist()))
-    if dropped:
-        log.warning("%d label(s) have fewer than %d junctions and are not polygons: %s",
-                    len(dropped), min_junctions, dropped[:20])
-    if not keep.any():
-        raise MeshError("no label has three or more junctions: nothing to mesh")
-    sel = np.repeat(keep, sizes)
-    jun_k = jun[sel]
-    sizes_k = sizes[keep]
-    used, new_id = np.unique(jun_k, return_inverse=True)
-    offsets = np.concatenate([[0], np.cumsum(sizes_k)])
-    mesh = PolygonMesh(pos[used] * float(pixel_size), offsets, new_id.reshape(-1),
-                       cell_data={"label": lab[starts[keep]].astype(float)})
-    return mesh, {"dropped": dropped, "n_junctions": int(len(used))}
+
+def labels_to_mesh(labels, background=0, merge_tol=0.0, pixel_size=1.0, **kw):
+    """:func:`image_to_mesh` of a label image (``style="labels"``): (mesh, info)."""
+    return image_to_mesh(labels, style="labels", background=background, merge_tol=merge_tol,
+                         pixel_size=pixel_size, **kw)
+
+
+def _fill_holes(cells, holes) -> int:
+    """Give every region enclosed by one of the cells ``holes`` alone to that cell (in place);
+    returns the number of regions filled."""
+    from scipy import ndimage
+
+    mask = np.isin(cells, holes)
+    inner = ndimage.binary_fill_holes(mask) & ~mask
+    lab, n = ndimage.label(inner)
+    if n == 0:
+        return 0
+    # the cells each inner region touches
+    P = np.pad(lab, 1)
+    C = np.pad(np.where(mask, cells, -1), 1, constant_values=-1)
+    a, b = [], []
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        sh = np.roll(np.roll(C, dr, axis=0), dc, axis=1)
+        m = (P > 0) & (sh >= 0)
+        a.append(P[m])
+        b.append(sh[m])
+    a, b = np.concatenate(a), np.concatenate(b)
+    pairs = np.unique(np.stack([a, b], axis=1), axis=0)
+    cnt = np.bincount(pairs[:, 0], minlength=n + 1)
+    owner = np.full(n + 1, -1, dtype=np.int64)
+    single = cnt[pairs[:, 0]] == 1
+    owner[pairs[single, 0]] = pairs[single, 1]
+    sel = (lab > 0) & (owner[lab] >= 0)
+    cells[sel] = owner[lab[sel]]
+    return int((owner[1:] >= 0).sum())

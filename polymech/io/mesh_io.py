@@ -10,9 +10,12 @@ and quads; z must be 0 or constant. The mesh is periodic when the file carries f
 minimum image. Cell data ``K``, ``A0``, ``Gamma``, ``P0`` become per-cell parameters. Every
 read mesh is validated; problems raise :class:`~polymech.errors.MeshError` naming them.
 
-Writing: ``.vtu``/``.vtk`` through VTK (keeps the box, images and cell data as field/cell data;
-meshio 5.3's VTK writers would drop field data); other formats through meshio (the box is then
-lost and a warning is logged).
+Writing (:func:`write_mesh`, :data:`MESH_OUT_EXT`): ``.vtu``/``.vtk`` through VTK (keeps the
+box, images and cell data as field/cell data; meshio 5.3's VTK writers would drop field data);
+``.ply`` and ``.obj`` by polymech itself, the box, corner images and cell data in ``polymech``
+comment lines that :func:`read_mesh` reads back (other programs skip comments). Every written
+file reads back to the same mesh; every other suffix is refused before any work
+(:func:`check_mesh_output`). ``.hf5`` is a tyssue dataset.
 """
 
 from __future__ import annotations
@@ -34,17 +37,12 @@ VTK_EXT = (".vtu", ".vtk", ".vtp")
 LABEL_EXT = (".npy", ".png", ".tif", ".tiff")
 
 
-def _is_tyssue(path):
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return "schema" not in f.attrs and all(
-                k in f or f"{k}_df" in f for k in ("vert", "edge", "face"))
-    except OSError:
-        return False
-#: mesh formats polymech writes (and reads back to the same mesh)
+#: mesh formats polymech writes (and reads back to the same mesh, box and corner images
+#: included); every other ``-o`` suffix is refused before any work
 MESH_OUT_EXT = (".vtu", ".vtk", ".ply", ".obj")
+#: the comment lines that carry what PLY and OBJ cannot: ``polymech box``, ``polymech images``,
+#: ``polymech cell_data NAME``
+_TAG = "polymech"
 
 
 def check_mesh_output(path):
@@ -54,13 +52,23 @@ def check_mesh_output(path):
 
 def write_mesh(mesh: PolygonMesh, path, cell_data=None):
     """Write ``mesh`` (plus optional extra cell data) to ``path``; the format follows the suffix
-    (:data:`MESH_OUT_EXT`)."""
+    (:data:`MESH_OUT_EXT`).
+
+    ``.vtu``/``.vtk`` go through VTK, with field data ``box`` and ``images`` and the cell data
+    as cell arrays. ``.ply`` (ASCII) and ``.obj`` are written by polymech: the polygons in cell
+    order, and comment lines ``polymech box a1x a1y a2x a2y``, ``polymech images ...`` (per
+    corner) and ``polymech cell_data NAME ...`` (17 significant digits), which
+    :func:`read_mesh` reads back — other tools skip them. Returns the path."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in MESH_OUT_EXT:
         raise MeshError(f"{path}: cannot write '{ext}' meshes (write {', '.join(MESH_OUT_EXT)})")
     cd = dict(mesh.cell_data)
     cd.update(cell_data or {})
+    for k, v in cd.items():
+        if np.shape(v) != (mesh.n_cells,):
+            raise MeshError(f"cell data '{k}' has shape {np.shape(v)}, expected "
+                            f"({mesh.n_cells},)")
     pts = np.column_stack([mesh.vertices, np.zeros(mesh.n_vertices)])
     if ext in (".vtu", ".vtk"):
         from .vtk_io import unstructured_grid, write_vtk_grid
@@ -71,26 +79,87 @@ def write_mesh(mesh: PolygonMesh, path, cell_data=None):
                   "images": np.asarray(mesh.images, dtype=np.int64)}
         write_vtk_grid(unstructured_grid(pts, mesh.offsets, mesh.indices, cd, None, fd), path)
         return path
-    import meshio
-
+    lead = "comment" if ext == ".ply" else "#"
+    extra = [f"{lead} {_TAG} mesh {mesh.n_vertices} {mesh.n_cells}"]
     if mesh.periodic:
-        log.warning("%s: the %s format cannot carry the periodic box; it is dropped", path, ext)
-    # one block per run of consecutive cells with the same side count: the cell order survives
+        extra.append(f"{lead} {_TAG} box " + _fmt(np.asarray(mesh.box).ravel()))
+        extra.append(f"{lead} {_TAG} images " + " ".join(map(str, mesh.images.ravel())))
+    for k, v in cd.items():
+        if not k.isidentifier():
+            continue
+        extra.append(f"{lead} {_TAG} cell_data {k} " + _fmt(np.asarray(v, dtype=float)))
     sides = np.diff(mesh.offsets)
-    cuts = np.concatenate([[0], np.flatnonzero(np.diff(sides)) + 1, [mesh.n_cells]])
-    blocks, runs = [], []
-    for lo, hi in zip(cuts[:-1], cuts[1:]):
-        k = int(sides[lo])
-        conn = mesh.indices[mesh.offsets[lo]:mesh.offsets[hi]].reshape(hi - lo, k)
-        blocks.append(("triangle" if k == 3 else "quad" if k == 4 else "polygon", conn))
-        runs.append((lo, hi))
-    cdata = {k: [np.asarray(v)[lo:hi] for lo, hi in runs] for k, v in cd.items()}
-    try:
-        meshio.Mesh(pts, blocks, cell_data=cdata).write(path)
-    except Exception as exc:  # meshio: format cannot hold polygons, unknown suffix, ...
-        raise MeshError(f"{path}: cannot write this format ({type(exc).__name__}: {exc})") \
-            from None
+    faces = _face_lines(mesh.indices + (1 if ext == ".obj" else 0), sides,
+                        prefix="f " if ext == ".obj" else None)
+    verts = _rows(pts, "v " if ext == ".obj" else "")
+    if ext == ".ply":
+        head = ["ply", "format ascii 1.0", *extra, f"element vertex {mesh.n_vertices}",
+                "property double x", "property double y", "property double z",
+                f"element face {mesh.n_cells}",
+                f"property list {'uchar' if sides.max() < 256 else 'int'} int vertex_indices",
+                "end_header"]
+    else:
+        head = ["# written by polymech", *extra]
+    from .results import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="ascii") as f:
+            f.write("\n".join(head) + "\n" + verts + "\n" + faces + "\n")
     return path
+
+
+def _fmt(a) -> str:
+    """Floats with 17 significant digits (exact round trip), space separated."""
+    return " ".join(np.char.mod("%.17g", np.asarray(a, dtype=float).ravel()))
+
+
+def _rows(pts, prefix) -> str:
+    """One line per point, ``prefix x y z`` (17 significant digits)."""
+    body = np.char.mod("%.17g", pts)
+    lines = np.char.add(np.char.add(np.char.add(body[:, 0], " "), np.char.add(body[:, 1], " ")),
+                        body[:, 2])
+    return "\n".join(np.char.add(prefix, lines).tolist())
+
+
+def _face_lines(idx, sides, prefix=None) -> str:
+    """One line per cell: PLY ``k i0 … ik-1`` or OBJ ``f i0 … ik-1`` (no loop over cells)."""
+    tok = np.char.mod("%d", idx).astype(object)
+    starts = np.concatenate([[0], np.cumsum(sides)[:-1]])
+    sep = np.full(len(idx), " ", dtype=object)
+    sep[starts] = (np.char.mod("%d ", sides) if prefix is None
+                   else np.full(len(sides), prefix)).astype(object)
+    sep[starts[1:]] = "\n" + sep[starts[1:]]
+    return "".join((sep + tok).tolist())
+
+
+def _read_extras(path, ext) -> tuple[dict, dict]:
+    """The ``polymech`` comment lines of a PLY (header) or OBJ file polymech wrote: (field data
+    {box, images}, cell data {name: array})."""
+    import re
+
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError:
+        return {}, {}
+    if ext == ".ply":
+        end = raw.find(b"end_header")
+        raw = raw[:end if end >= 0 else 0]
+    text = raw.decode("latin-1")
+    lead = "comment" if ext == ".ply" else "#"
+    fd, cd = {}, {}
+    for kind, rest in re.findall(rf"^{lead} {_TAG} (box|images|cell_data) ?(.*?)\r?$", text, re.M):
+        try:
+            if kind == "box":
+                fd["box"] = np.array(rest.split(), dtype=float)
+            elif kind == "images":
+                fd["images"] = np.array(rest.split(), dtype=np.int64)
+            else:
+                name, _, vals = rest.partition(" ")
+                cd[name] = np.array(vals.split(), dtype=float)
+        except ValueError:
+            raise MeshError(f"{path}: a '{_TAG} {kind}' comment line is malformed") from None
+    return fd, cd
 
 
 def read_mesh(path, box=None, validate=True) -> PolygonMesh:
@@ -103,11 +172,11 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
     if os.path.getsize(path) == 0:
         raise MeshError(f"{path}: the file is empty")
     ext = os.path.splitext(path)[1].lower()
-    if ext in (".h5", ".hdf5"):
+    if ext in (".h5", ".hdf5", ".hf5"):
         from .results import read_results
-        from .tyssue import read_tyssue
+        from .tyssue import is_tyssue, read_tyssue
 
-        if _is_tyssue(path):
+        if ext == ".hf5" or is_tyssue(path):
             mesh = read_tyssue(path, box=box)
         else:
             mesh = read_results(path).mesh
@@ -126,6 +195,10 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
             pts, cells, cd, fd = read_vtk(path)
         else:
             pts, cells, cd, fd = _read_meshio(path)
+            if ext in (".ply", ".obj"):  # what polymech wrote in comments (write_mesh)
+                efd, ecd = _read_extras(path, ext)
+                fd.update(efd)
+                cd.update({k: v for k, v in ecd.items() if len(v) == len(cells[0]) - 1})
         mesh = _build(path, pts, cells, cd, fd, box)
     if validate:
         try:

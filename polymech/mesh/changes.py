@@ -21,6 +21,13 @@ another cell is its image in P shifted by that cell's frame offset (read off a v
 cells share), so the CSR layout, the orientation and the unwrapped geometry stay valid.
 Cells keep their ids (per-cell parameters are untouched); edges are renumbered.
 
+On an open patch the same swap happens at the free boundary, with the outside in the place of
+one cell: an edge between two cells whose one end is a boundary vertex of just those two (S is
+the outside: P and Q part, R reaches the boundary, b' becomes a boundary vertex of Q and R), and
+its inverse, a boundary edge of P whose two ends each have one other cell (Q is the outside: P
+leaves the boundary, R and S meet along a new edge whose end b' is on the boundary). The absent
+cell is −1 in :func:`swap_cells` and in the records.
+
 T2 transitions remove a collapsing triangle T (corners a, b, c, each vertex trivalent): its
 three vertices merge into one at T's centroid, each of the three neighbours loses one corner,
 and T disappears. Cell ids after T are shifted down and vertices b, c are removed, so a T2
@@ -46,20 +53,33 @@ def _cells_at(topo, v):
 
 def swap_cells(topo, edge):
     """The four cells (P, Q, R, S) around edge id ``edge`` of a swappable edge (see the module
-    docstring): P, Q on its sides, R the third cell at its first vertex, S at its second."""
+    docstring): P, Q on its sides, R the third cell at its first vertex, S at its second; −1
+    for the outside at a boundary swap (Q or S)."""
+    return _swap_frame(topo, edge)[2:]
+
+
+def _swap_frame(topo, edge):
+    """(a, b, P, Q, R, S) of a swappable edge, oriented so that P runs a → b and an absent
+    (outside) cell is Q or S."""
     e = topo.edges
     a, b = (int(x) for x in e.verts[edge])
     P, Q = (int(x) for x in e.cells[edge])
-    R = int(next(iter(set(_cells_at(topo, a).tolist()) - {P, Q})))
-    S = int(next(iter(set(_cells_at(topo, b).tolist()) - {P, Q})))
-    return P, Q, R, S
+    Ra = set(_cells_at(topo, a).tolist()) - {P, Q}
+    if Q >= 0 and not Ra:  # the boundary end is a: run the edge the other way
+        a, b, P, Q = b, a, Q, P
+        Ra = set(_cells_at(topo, a).tolist()) - {P, Q}
+    Sb = set(_cells_at(topo, b).tolist()) - {P, Q}
+    R = int(next(iter(Ra)))
+    S = int(next(iter(Sb))) if Sb else -1
+    return a, b, P, Q, R, S
 
 
 def t1_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
     """Edges shorter than ``threshold`` whose swap is possible, shortest first (edge ids).
 
     Possible: both ends trivalent, four distinct cells around the edge, and the two cells that
-    lose a side have at least four.
+    lose a side have at least four. On an open patch also the boundary swaps (module
+    docstring): the outside counts as the fourth cell at a boundary vertex of two cells.
     """
     L = mesh.edge_lengths()
     short = np.flatnonzero(L < threshold)
@@ -71,9 +91,17 @@ def t1_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
     deg = np.diff(off)
     sides = topo.sides
     ok = []
+    on_bnd = None
     for i in short[np.argsort(L[short])]:
         a, b = e.verts[i]
         P, Q = e.cells[i]
+        if a != b and (Q < 0 or deg[a] == 2 or deg[b] == 2):
+            if on_bnd is None:
+                on_bnd = np.zeros(len(deg), dtype=bool)
+                on_bnd[topo.boundary_vertices] = True
+            if _boundary_swappable(topo, deg, sides, on_bnd, a, b, P, Q):
+                ok.append(i)
+            continue
         if a == b or Q < 0 or deg[a] != 3 or deg[b] != 3:
             continue
         if sides[P] < 4 or sides[Q] < 4:
@@ -87,6 +115,23 @@ def t1_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
     return np.asarray(ok, dtype=int)
 
 
+def _boundary_swappable(topo, deg, sides, on_bnd, a, b, P, Q) -> bool:
+    """Is edge (a, b) between cells P, Q (Q = −1: a boundary edge of P) a boundary swap?"""
+    ca, cb = set(_cells_at(topo, a).tolist()), set(_cells_at(topo, b).tolist())
+    if Q < 0:  # P leaves the boundary: each end has one other cell, and they differ
+        if deg[a] != 2 or deg[b] != 2 or sides[P] < 4:
+            return False
+        R, S = ca - {P}, cb - {P}
+        return len(ca) == 2 and len(cb) == 2 and len(R) == 1 and len(S) == 1 and R != S
+    if sides[P] < 4 or sides[Q] < 4:
+        return False
+    if deg[a] == 2:  # the boundary end is b below
+        a, b, ca, cb = b, a, cb, ca
+    # a interior and trivalent, b a boundary vertex of exactly P and Q
+    return (deg[a] == 3 and deg[b] == 2 and on_bnd[b] and not on_bnd[a]
+            and cb == {int(P), int(Q)} and len(ca - {int(P), int(Q)}) == 1)
+
+
 def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     """Apply T1 swaps to the given edge ids (those sharing a cell or vertex with an earlier one
     in the list are skipped and left for the next call); ``new_length`` is a scalar or one
@@ -95,7 +140,6 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     if not len(edges):
         return mesh, []
     topo = mesh.topology
-    e = topo.edges
     cells = _LazyCells(mesh)
     verts = mesh.vertices.copy()
     box = mesh.box if mesh.periodic else np.zeros((2, 2))
@@ -103,9 +147,8 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     records = []
     lengths = np.broadcast_to(np.asarray(new_length, dtype=float), (len(edges),))
     for i, new_len in zip(edges, lengths):
-        a, b = (int(x) for x in e.verts[i])
-        P, Q, R, S = swap_cells(topo, i)
-        group = {P, Q, R, S}
+        a, b, P, Q, R, S = _swap_frame(topo, i)
+        group = {P, Q, R, S} - {-1}
         if group & touched_cells or {a, b} & touched_verts:
             continue
         rec = _swap(cells, verts, box, a, b, P, Q, R, S, float(new_len))
@@ -281,7 +324,9 @@ def _find(cell, v):
 
 
 def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
-    cP, cQ, cR, cS = cells[P], cells[Q], cells[R], cells[S]
+    cP, cR = cells[P], cells[R]
+    cQ = cells[Q] if Q >= 0 else None  # None: the outside (a boundary swap)
+    cS = cells[S] if S >= 0 else None
     ia, ib = _find(cP, a), _find(cP, b)
     if (ia + 1) % len(cP) != ib:  # P must run a → b
         return None
@@ -293,19 +338,20 @@ def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
     t = d / L if L > 0 else np.array([0.0, 1.0])
     perp = np.array([-t[1], t[0]])  # points into P (left of a → b)
     mid = 0.5 * (Ya + Yb)
-    # frame offsets of the other cells relative to P, read off shared vertices
-    sQ = np.array(cQ[_find(cQ, a)][1]) - na_P
-    # the new edge separates R and S and joins P's side to Q's: it runs along the line from
-    # Q's centre to P's (perpendicular to the old edge in a regular tiling)
-    cPc = np.mean([verts[v] + np.array(im) @ box for v, im in cP], axis=0)
-    cQc = np.mean([verts[v] + np.array(im) @ box for v, im in cQ], axis=0) - sQ @ box
-    n = cPc - cQc
-    nn = float(np.hypot(*n))
-    n = n / nn if nn > 0 and n @ perp > 0.1 * nn else perp
+    n = perp
+    if cQ is not None:
+        # frame offsets of the other cells relative to P, read off shared vertices
+        sQ = np.array(cQ[_find(cQ, a)][1]) - na_P
+        # the new edge separates R and S and joins P's side to Q's: it runs along the line
+        # from Q's centre to P's (perpendicular to the old edge in a regular tiling)
+        cPc = np.mean([verts[v] + np.array(im) @ box for v, im in cP], axis=0)
+        cQc = np.mean([verts[v] + np.array(im) @ box for v, im in cQ], axis=0) - sQ @ box
+        n = cPc - cQc
+        nn = float(np.hypot(*n))
+        n = n / nn if nn > 0 and n @ perp > 0.1 * nn else perp
     Ya_new = mid + 0.5 * new_length * n  # a' on P's side
     Yb_new = mid - 0.5 * new_length * n  # b' on Q's side
     sR = np.array(cR[_find(cR, a)][1]) - na_P
-    sS = np.array(cS[_find(cS, b)][1]) - nb_P
     verts[a] = Ya_new - na_P @ box
     verts[b] = Yb_new - nb_P @ box
 
@@ -316,18 +362,21 @@ def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
     cP.pop(ib)
     cP[_find(cP, a)] = (a, img(na_P))
     # Q: (u b a w) → (u b' w)
-    iqb, iqa = _find(cQ, b), _find(cQ, a)
-    if (iqb + 1) % len(cQ) != iqa:
-        raise MeshError(f"inconsistent orientation around the T1 edge ({a}, {b})")
-    cQ.pop(iqa)
-    cQ[_find(cQ, b)] = (b, img(nb_P + sQ))
+    if cQ is not None:
+        iqb, iqa = _find(cQ, b), _find(cQ, a)
+        if (iqb + 1) % len(cQ) != iqa:
+            raise MeshError(f"inconsistent orientation around the T1 edge ({a}, {b})")
+        cQ.pop(iqa)
+        cQ[_find(cQ, b)] = (b, img(nb_P + sQ))
     # R: (w a x) → (w b' a' x)
     ira = _find(cR, a)
     cR[ira] = (a, img(na_P + sR))
     cR.insert(ira, (b, img(nb_P + sR)))
     # S: (y b u) → (y a' b' u)
-    isb = _find(cS, b)
-    cS[isb] = (b, img(nb_P + sS))
-    cS.insert(isb, (a, img(na_P + sS)))
+    if cS is not None:
+        sS = np.array(cS[_find(cS, b)][1]) - nb_P
+        isb = _find(cS, b)
+        cS[isb] = (b, img(nb_P + sS))
+        cS.insert(isb, (a, img(na_P + sS)))
     return {"edge": (a, b), "cells": (P, Q, R, S), "old_length": L,
             "new_length": float(new_length)}
