@@ -131,12 +131,19 @@ def image_to_mesh(image, *, style="auto", background=0, membrane_value=None, edg
         if membrane_value is not None:
             raise MeshError("a membrane value applies to membrane images (two values), not to "
                             "label images")
-        cells0, nline = seg.fill_lines(img, background, line_width)
+        # labels of any sign and size → 0 … n−1 (−1 is the outside below)
+        vals, inv = np.unique(img, return_inverse=True)
+        inv = inv.reshape(img.shape)
+        bg = int(np.searchsorted(vals, background))
+        bg = bg if bg < len(vals) and vals[bg] == background else -2
+        cells0, nline = seg.fill_lines(inv, bg, line_width)
         if nline:
             notes.append(f"{nline} background line pixel(s) between cells given to the "
                          "nearest cell")
-        present = np.unique(img[img != background])
+        present = vals[vals != background]
     cells, labels, n1 = seg.clean_cells(cells0, min_area=min_area, drop_border=drop_border)
+    if style != "membrane":
+        labels = vals[labels]
     notes += n1
     for _ in range(_MESH_PASSES):
         if int(cells.max()) < 1:
@@ -149,8 +156,10 @@ def image_to_mesh(image, *, style="auto", background=0, membrane_value=None, edg
         filled = _fill_holes(cells, minfo["holes"])
         notes.append(f"{filled} region(s) inside {len(minfo['holes'])} ring-shaped cell(s) "
                      "merged into them")
-        cells, labels, n2 = seg.clean_cells(np.where(cells >= 0, labels[np.maximum(cells, 0)],
-                                                     -1), min_area=min_area)
+        ulab, lab_id = np.unique(labels, return_inverse=True)
+        cells, lid, n2 = seg.clean_cells(np.where(cells >= 0, lab_id[np.maximum(cells, 0)], -1),
+                                         min_area=min_area)
+        labels = ulab[lid]
     else:
         raise MeshError(f"{name}: cells enclose other cells even after filling their holes")
     try:
