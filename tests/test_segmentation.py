@@ -439,3 +439,18 @@ def test_errors_are_polymech_errors():
     for bad in (np.zeros((3, 3)), np.zeros(5), np.array([[1, 2], [3, 4]])):
         with pytest.raises(PolymechError):
             image_to_mesh(bad)
+
+
+def test_library_readers_of_images(png):
+    """read_image_mesh: the dimensionless units of the CLI, for scenes and scripts;
+    read_mesh: pixels, any style."""
+    from polymech.io.labels import read_image_mesh
+
+    mesh, info = read_image_mesh(png, pixel_size=0.25)
+    np.testing.assert_allclose(mesh.cell_areas().mean(), 1.0, rtol=1e-12)
+    assert "A0 = the mean cell area" in info["note"] and "um" in info["note"]
+    px = pm.read_mesh(png)
+    assert px.n_cells == mesh.n_cells and info["style"] == "membrane"
+    np.testing.assert_allclose(px.cell_areas().mean() * 0.25 ** 2, info["A0"], rtol=1e-12)
+    with pytest.raises(MeshError, match="A0"):
+        read_image_mesh(png, a0=-1.0)

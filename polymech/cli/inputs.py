@@ -112,34 +112,18 @@ def read_input(args):
 
 
 def _read_image(args):
-    from ..io.labels import image_to_mesh, read_label_image
+    from ..io.labels import read_image_mesh
 
-    ps = getattr(args, "pixel_size", None)
-    img = read_label_image(args.mesh)
-    mesh, info = image_to_mesh(
-        img, style=getattr(args, "image_style", "auto"),
-        background=getattr(args, "background", 0),
+    mesh, info = read_image_mesh(
+        args.mesh, pixel_size=getattr(args, "pixel_size", None), a0=getattr(args, "a0", None),
+        style=getattr(args, "image_style", "auto"), background=getattr(args, "background", 0),
         membrane_value=getattr(args, "membrane_value", None),
         edge_points=getattr(args, "edge_points", 0),
         merge_tol=getattr(args, "merge_junctions", 0.0),
         min_area=getattr(args, "min_area", None),
         drop_border=getattr(args, "drop_border", False),
-        line_width=getattr(args, "line_width", 3),
-        pixel_size=1.0 if ps is None else ps, name=args.mesh)
-    unit = "px" if ps is None else "um"
-    mean_area = float(np.mean(mesh.cell_areas()))
-    a0 = getattr(args, "a0", None)
-    A0 = mean_area if a0 is None else float(a0)
-    ell = float(np.sqrt(A0))
-    mesh = mesh.scaled(1.0 / ell)
-    what = "the mean cell area" if a0 is None else "given by --a0"
-    px = "" if ps is None else f" = {A0 / ps ** 2:.6g} px^2"
-    args.input_notes.append(
-        f"{args.mesh}: {info['style']} image, {info['n_cells']} cells; dimensionless units: "
-        f"A0 = {what} = {A0:.6g} {unit}^2{px}, lengths in units of sqrt(A0) = {ell:.6g} "
-        f"{unit}, moduli in units of K*A0")
-    args.input_notes += info["notes"]
-    info.update(length_unit=ell, length_unit_name=unit, A0=A0, mean_area=mean_area)
+        line_width=getattr(args, "line_width", 3))
+    args.input_notes = [info["note"]] + info["notes"]
     args.input_info = info
     return mesh
 

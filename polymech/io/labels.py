@@ -14,8 +14,11 @@ surrounded by background — and returns an open tissue patch:
    where three or more regions meet, one edge per pair of neighbours (or ``edge_points`` more
    points along it), consistently counter-clockwise cells, the outside as the open boundary.
 
-Units: pixels (× ``pixel_size`` when given), x along columns, y up. The mesh carries cell data
-``label`` (the cell's label in the image; membrane images: the region number) and
+Units: :func:`image_to_mesh` returns pixels (× ``pixel_size`` when given), x along columns,
+y up. :func:`read_image_mesh` returns the mesh in the units of the dimensionless model
+(CONVENTIONS.md §4): lengths in units of √A0, A0 the mean cell area unless given, with a note
+that says so — what the command line (``read_input``) and scenes use. The mesh carries cell
+data ``label`` (the cell's label in the image; membrane images: the region number) and
 ``pixel_area``. :func:`read_label_image` reads ``.npy``, ``.png`` (8/16 bit) and ``.tif``
 (8/16/32 bit, one page) images.
 """
@@ -215,3 +218,45 @@ def _fill_holes(cells, holes) -> int:
     sel = (lab > 0) & (owner[lab] >= 0)
     cells[sel] = owner[lab[sel]]
     return int((owner[1:] >= 0).sum())
+
+
+def read_image_mesh(path, *, pixel_size=None, a0=None, **options):
+    """A segmentation image as a mesh in the units of the dimensionless model.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.npy``, ``.png``, ``.tif``.
+    pixel_size : float, optional
+        Length of one pixel (e.g. µm); the units note then says µm.
+    a0 : float, optional
+        The reference area A0 in px² (or the pixel size's unit squared); default: the mean cell
+        area of the image.
+    **options
+        Of :func:`image_to_mesh` (style, background, membrane_value, edge_points, ...).
+
+    Returns
+    -------
+    mesh : PolygonMesh
+        Lengths in units of √A0 (the mean cell area is 1 by default).
+    info : dict
+        That of :func:`image_to_mesh`, plus ``note`` (the units sentence for a result's
+        message), ``length_unit`` (√A0 in px or µm), ``length_unit_name``, ``A0`` and
+        ``mean_area`` (in px² or µm²).
+    """
+    path = os.fspath(path)
+    if a0 is not None and not (np.isfinite(a0) and a0 > 0):
+        raise MeshError(f"A0 must be a positive area, got {a0}")
+    mesh, info = image_to_mesh(read_label_image(path), pixel_size=1.0 if pixel_size is None
+                               else pixel_size, name=path, **options)
+    unit = "px" if pixel_size is None else "um"
+    mean_area = float(np.mean(mesh.cell_areas()))
+    A0 = mean_area if a0 is None else float(a0)
+    ell = float(np.sqrt(A0))
+    what = "the mean cell area" if a0 is None else "given by --a0"
+    px = "" if pixel_size is None else f" = {A0 / pixel_size ** 2:.6g} px^2"
+    info.update(length_unit=ell, length_unit_name=unit, A0=A0, mean_area=mean_area,
+                note=(f"{path}: {info['style']} image, {info['n_cells']} cells; dimensionless "
+                      f"units: A0 = {what} = {A0:.6g} {unit}^2{px}, lengths in units of "
+                      f"sqrt(A0) = {ell:.6g} {unit}, moduli in units of K*A0"))
+    return mesh.scaled(1.0 / ell), info

@@ -183,11 +183,11 @@ def read_mesh(path, box=None, validate=True) -> PolygonMesh:
             if box is not None:
                 mesh = mesh.with_geometry(mesh.vertices, np.asarray(box, dtype=float))
     elif ext in LABEL_EXT:
-        from .labels import labels_to_mesh, read_label_image
+        from .labels import image_to_mesh, read_label_image
 
         if box is not None:
             raise MeshError(f"{path}: a label image is an open patch; it takes no box")
-        mesh, info = labels_to_mesh(read_label_image(path))
+        mesh, info = image_to_mesh(read_label_image(path), name=path)  # pixel units
     else:
         if ext in VTK_EXT:
             from .vtk_io import read_vtk
