@@ -454,3 +454,22 @@ def test_library_readers_of_images(png):
     np.testing.assert_allclose(px.cell_areas().mean() * 0.25 ** 2, info["A0"], rtol=1e-12)
     with pytest.raises(MeshError, match="A0"):
         read_image_mesh(png, a0=-1.0)
+
+
+def test_ring_cell_and_merged_junctions():
+    """A cell enclosing two others (a ring) swallows them; --merge-junctions makes four-fold
+    vertices from junctions a pixel apart."""
+    img = np.ones((60, 60), int) * 4
+    img[:, 30:] = 5
+    img[10:50, 10:50] = 1                 # the ring ...
+    img[20:40, 20:30], img[20:40, 30:40] = 2, 3   # ... around two cells
+    mesh, info = image_to_mesh(img)
+    assert sorted(mesh.cell_data["label"].astype(int).tolist()) == [1, 4, 5]
+    assert any("ring-shaped" in n for n in info["notes"]), info["notes"]
+    assert info["dropped"] == [2, 3]
+    L = synthetic_tissue(100, (300, 300), seed=3)
+    a, ia = image_to_mesh(L)
+    b, ib = image_to_mesh(L, merge_tol=1.5)
+    assert ia["n_merged_junctions"] == 0 and ib["n_merged_junctions"] > 0
+    assert b.n_cells == a.n_cells and b.n_vertices == a.n_vertices - ib["n_merged_junctions"]
+    assert (b.topology.vertex_degree == 4).sum() >= ib["n_merged_junctions"] // 2

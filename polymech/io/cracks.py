@@ -16,11 +16,16 @@ run along pixel edges, the *cracks*; pixel corners are the nodes of this planar 
   every cell comes out counter-clockwise and the two cells of a chain run it in opposite
   directions — the orientation is consistent by construction, not by sorting angles.
 
-Junctions joined by a chain shorter than ``merge_tol`` pixels (a four-fold junction drawn as two
-three-fold ones a pixel apart) are merged by contracting that chain (a graph contraction keeps
-the orientation); contractions that would leave a cell with fewer than three corners or touch a
-cell twice are not made. A cell bounded by only one or two chains gets points along them, so
-that every polygon has at least three corners.
+Junctions joined by a chain shorter than ``merge_tol`` pixels are merged, on request, by
+contracting that chain (a graph contraction keeps the orientation); contractions that would
+leave a cell with fewer than three corners or touch a cell twice are not made. The default
+(``merge_tol=0``) keeps such junctions joined by a short edge: every vertex stays three-fold, so
+that T1 transitions can resolve it. A cell bounded by only one or two chains gets points along
+them, so that every polygon has at least three corners; a chain on the open boundary that
+strays far from its chord (``DEVIATION_PX``, ``DEVIATION_REL``) gets points along it, and so do
+the chains of a cell whose polygon would not be simple and counter-clockwise (up to
+``REFINE_ROUNDS`` times). Points inside the tissue are avoided otherwise: each is a two-fold
+vertex, which slides freely in the vertex model.
 
 Everything is vectorized over pixels, cracks and chains (pointer jumping for the walks): no
 Python loop over cells or junctions. Coordinates are in pixels, x along columns and y up
@@ -214,8 +219,10 @@ def cells_to_mesh(cells, *, edge_points=0, merge_tol=0.0, labels=None, pixel_siz
     mesh : PolygonMesh
         An open patch, cells in id order; cell data ``label`` and ``pixel_area``.
     info : dict
-        ``n_junctions`` (merged), ``n_merged_junctions`` (contracted chains), ``holes``
-        (cells whose boundary has more than one loop: must not happen for a clean image).
+        ``n_junctions`` (vertices at junctions), ``n_merged_junctions`` (contracted chains),
+        ``n_chains``, ``n_refined`` (chains with more points than ``edge_points``), ``holes``
+        (cells whose boundary has more than one loop; then ``mesh`` is None and the caller
+        fills them: :func:`polymech.io.labels.image_to_mesh`).
     """
     cells = np.asarray(cells, dtype=np.int64)
     C = int(cells.max()) + 1 if cells.size else 0
@@ -246,7 +253,7 @@ def cells_to_mesh(cells, *, edge_points=0, merge_tol=0.0, labels=None, pixel_siz
     nj_corner = np.flatnonzero(g.junction)
     for _ in range(4):
         vid, nv = _contract(g, nj_corner, short)
-        bad = _bad_cells(g, vid, cyc, cellchain, short)
+        bad = _bad_cells(g, vid, cellchain, short)
         if not len(bad):
             break
         # keep every chain of a cell that a contraction would break
@@ -396,16 +403,14 @@ def _contract(g, nj_corner, short):
     return vid, nv
 
 
-def _bad_cells(g, vid, cyc, cellchain, short):
-    """Cells that the contraction leaves with fewer than three corners (two chains or fewer
-    with no points would be handled by points; here: a cell touching a merged vertex twice,
-    or one whose kept chains all collapse)."""
+def _bad_cells(g, vid, cellchain, short):
+    """Cells that the contraction would break: one touching a merged vertex twice, or one
+    whose chains were all contracted (cells left with one or two chains get points)."""
     sel = np.flatnonzero(cellchain & ~short)
     cell = g.chain_left[sel]
     v = vid[g.chain_start[sel]]
-    key = np.stack([cell, v], axis=1)
-    _, cnt = np.unique(key, axis=0, return_counts=True)
-    dup = np.unique(key, axis=0)[cnt > 1, 0]
+    key, cnt = np.unique(np.stack([cell, v], axis=1), axis=0, return_counts=True)
+    dup = key[cnt > 1, 0]
     # a cell whose chains were all contracted
     C = int(g.chain_left.max()) + 1
     has = np.bincount(cell, minlength=C) > 0
