@@ -71,3 +71,27 @@ def test_seed_figures_example_fig4_dots_on_the_mean_field(tmp_path, capsys):
     aff = float(line.split("affine ")[1].split()[0])
     assert rel <= 1e-8 and aff <= 1e-8
     assert (tmp_path / "fig4.png").stat().st_size > 20000
+
+
+def test_rheology_spectrum_example_runs(tmp_path, capsys):
+    """The G′(ω), G″(ω) map on 16-cell meshes: solids keep a relaxed plateau, the compatible
+    states are viscous liquids (relaxed G = 0) with a crossover; nothing flagged."""
+    import json
+
+    mod = _load("rheology_spectrum")
+    assert mod.main(["--nx", "4", "--cells", "16", "--p0", "3.5", "4.0", "--n-omega", "21",
+                     "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "crossover" in out and "spectrum.png" in out
+    rows = json.loads((tmp_path / "spectrum.json").read_text())
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
+    for r in rows:
+        assert r["max_error_estimate"] <= 1e-8
+        assert abs(r["low_frequency_loss_slope"] - 1) < 0.02  # G″ ∝ ω: no coupled zero mode
+        if r["p0"] == 3.5:
+            assert r["G_relaxed"] > 0.01 and r["crossover"] == []
+        else:
+            assert abs(r["G_relaxed"]) < 1e-10 and len(r["crossover"]) >= 1
+            assert r["n_zero_modes"] > 2 and r["n_coupled_modes"] == 0
+    assert (tmp_path / "spectrum.png").stat().st_size > 20000
+    assert len(list(tmp_path.glob("*.h5"))) == 4

@@ -248,6 +248,16 @@ class RheologyResult:
         """True when the status is ``ok``."""
         return self.status == Status.OK
 
+    @property
+    def slowest_rate(self) -> float:
+        """The smallest non-zero relaxation rate (fast route: the smallest Ritz value above
+        the zero-mode threshold, which the reduction resolves first): the longest relaxation
+        time is ζ/rate. NaN without a reduced model or when every mode is a zero mode."""
+        if self.reduced is None:
+            return float("nan")
+        th = self.reduced.theta[self.reduced.theta > self.reduced.tau]
+        return float(th.min()) if len(th) else float("nan")
+
     def at(self, omega) -> np.ndarray:
         """C*(ω) (m, 3, 3) at other frequencies from the reduced model (fast route only)."""
         if self.reduced is None:

@@ -204,7 +204,11 @@ def exact_response(H, Xi, zdof, omega, solver="auto", rtol=1e-14, max_refine=5):
 
 
 def _superlu(A):
-    lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A")
+    # A = H + iωZ is complex symmetric with a positive definite imaginary part, for which
+    # elimination without pivoting is stable: symmetric mode, diagonal pivots, the fill of a
+    # symmetric ordering
+    lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                   options=dict(SymmetricMode=True))
     return lambda R: lu.solve(np.asarray(R, dtype=complex))
 
 

@@ -189,7 +189,7 @@ class _Basis:
     def orthogonalize(self, W):
         """W minus its components in span(V), twice (classical Gram–Schmidt), then an
         orthonormal basis of what is left (directions below the deflation level dropped)."""
-        W = np.array(W, dtype=float, copy=True)
+        W = np.array(W, dtype=float, copy=True, order="C")
         if W.ndim == 1:
             W = W[:, None]
         norm0 = max(float(np.linalg.norm(W, axis=0).max(initial=0.0)), 1e-300)
@@ -201,7 +201,9 @@ class _Basis:
             return W
         U, s, _ = np.linalg.svd(W, full_matrices=False)
         keep = s > RHEOLOGY_DEFLATION * norm0
-        return U[:, keep]
+        # C order: BLAS products of a thin Fortran-ordered block with a strided view of V
+        # can be orders of magnitude slower
+        return np.ascontiguousarray(U[:, keep])
 
     def add(self, Q):
         """Append orthonormal Q (n, b) (already orthogonal to V); returns its H̃ image."""
@@ -248,7 +250,7 @@ def reduce(frame, Xr, Xs, omega, tol, *, C_aff, area, null_gram, max_size, growt
     """
     t0 = time.perf_counter()
     n = frame.n
-    basis = _Basis(n, frame.hmul, rhs=Xr)
+    basis = _Basis(n, frame.hmul, rhs=Xr, cap=int(min(max_size, 192)))
     s0 = frame.n_solves
     history = []
     poly = basis.orthogonalize(Xr)
@@ -300,6 +302,6 @@ def _model(basis, Qp, tau, C_aff, area, null_gram) -> ReducedModel:
     T = basis.T[:k, :k]
     theta, Qe = np.linalg.eigh(0.5 * (T + T.T))
     beta = Qe.T @ basis.VtX[:k]
-    E = Qp.T @ basis.HV[:, :k] if Qp.shape[1] else np.zeros((0, k))
+    E = (basis.HV[:, :k].T @ Qp).T if Qp.shape[1] else np.zeros((0, k))
     return ReducedModel(theta, beta, np.asarray(null_gram, dtype=float), tau, E @ Qe,
                         np.asarray(C_aff, dtype=float), float(area))
