@@ -74,6 +74,8 @@ USER_TERM_TRANSLATION_RTOL = 1e-8
 #: energy changes of user terms by Gauss–Legendre quadrature of the directional derivative for
 #: steps up to this × the element's shortest side, by direct difference beyond
 USER_TERM_CHANGE_STEP = 0.1
+#: ... with 3 Gauss points (instead of 5) for steps up to this × the shortest side
+USER_TERM_CHANGE_TINY = 1e-3
 
 # ---------------------------------------------------------------- viscoelastic response (§7)
 #: fast (reduced) route: target relative error ‖ΔC*(ω)‖_F / ‖C*(ω)‖_F at every frequency

@@ -134,6 +134,38 @@ def test_reimplementation_same_ground_state_and_moduli(mesh, params):
     assert b.n_zero_modes == a.n_zero_modes
 
 
+def _mandel_eigenvalues(C):
+    """Eigenvalues of C in Mandel form (shear scaled by √2): invariant under rotations."""
+    T = np.diag([1.0, 1.0, 1.0 / np.sqrt(2.0)])
+    return np.linalg.eigvalsh(T @ C @ T)
+
+
+@pytest.mark.slow
+def test_reimplementation_from_a_voronoi_start():
+    """The whole pipeline from a raw Voronoi start (FIRE, T1s, Newton, box): the same ground
+    state up to a rigid motion (the box steps are symmetric strains, so their composition
+    carries a rotation that depends on the path; FIRE's accept/refuse decisions at rounding
+    level make the paths differ) — energy, cell areas and perimeters, and the rotation
+    invariants of the moduli agree to 1e-12."""
+    m = pm.generate.voronoi(40, seed=3)
+    F = np.array([[1.0, 0.3], [0.1, 1.1]])
+    mesh = m.with_geometry(m.vertices @ F.T, m.box @ F.T)
+    rng = np.random.default_rng(1)
+    C, E = mesh.n_cells, mesh.topology.edges.n
+    p = dict(K=rng.uniform(0.5, 2, C), A0=rng.uniform(0.8, 1.2, C),
+             Gamma=rng.uniform(0.5, 1, C), P0=rng.uniform(3.0, 3.4, C),
+             Lambda=rng.uniform(-0.05, 0.05, E))
+    a = pm.compute_moduli(builtin(mesh, p), mesh)
+    b = pm.compute_moduli(reimplemented(mesh, p), mesh)
+    assert a.ok and b.ok and a.n_t1 == b.n_t1 > 0
+    assert abs(b.energy - a.energy) <= 1e-12 * abs(a.energy)
+    assert _rel(np.sort(b.mesh.cell_areas()), np.sort(a.mesh.cell_areas())) < 1e-12
+    assert _rel(np.sort(b.mesh.cell_perimeters()), np.sort(a.mesh.cell_perimeters())) < 1e-12
+    for k in ("affine", "relaxed"):
+        assert _rel(_mandel_eigenvalues(getattr(b, k).C),
+                    _mandel_eigenvalues(getattr(a, k).C)) < 1e-12
+
+
 # ---------------------------------------------------------------- gallery: finite differences
 def gallery_models(mesh):
     rng = np.random.default_rng(11)
@@ -153,33 +185,32 @@ def gallery_models(mesh):
 @pytest.mark.parametrize("name", ["anisotropic_tension", "shape_index_penalty",
                                   "elongation_penalty"])
 def test_gallery_finite_differences(mesh, name):
+    """Central differences along random vertex displacements v (every entry of the gradient
+    and Hessian enters each directional derivative g·v, H v) and along each strain mode."""
     model = gallery_models(mesh)[name]
     ev = model.evaluate(mesh)
-    n = 2 * mesh.n_vertices
-    g = np.empty(n)
-    H = np.empty((n, n))
-    for i in range(n):
-        d = np.zeros(n)
-        d[i] = H_FD
-        sp, sm = _state(mesh, u=d), _state(mesh, u=-d)
-        g[i] = (model.energy(sp) - model.energy(sm)) / (2 * H_FD)
-        H[:, i] = (model.evaluate(sp, order=1, mixed=False).gradient.ravel()
-                   - model.evaluate(sm, order=1, mixed=False).gradient.ravel()) / (2 * H_FD)
-    assert _rel(g, ev.gradient.ravel()) < 1e-6
-    assert _rel(H, ev.hessian.toarray()) < 1e-6
+    H = ev.hessian.toarray()
+    g = ev.gradient.ravel()
+    grad = lambda s: model.evaluate(s, order=1, mixed=False).gradient.ravel()  # noqa: E731
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        v = rng.standard_normal(2 * mesh.n_vertices)
+        sp, sm = _state(mesh, u=H_FD * v), _state(mesh, u=-H_FD * v)
+        dE = (model.energy(sp) - model.energy(sm)) / (2 * H_FD)
+        assert dE == pytest.approx(g @ v, rel=1e-6, abs=1e-8 * np.abs(g).sum())
+        Hv = (grad(sp) - grad(sm)) / (2 * H_FD)
+        assert _rel(Hv, H @ v) < 1e-6
     Xi = np.empty_like(ev.xi)
     for k in range(3):
         e = np.zeros(3)
         e[k] = H_FD
-        Xi[:, k] = (model.evaluate(_state(mesh, e=e), order=1, mixed=False).gradient.ravel()
-                    - model.evaluate(_state(mesh, e=-e), order=1,
-                                     mixed=False).gradient.ravel()) / (2 * H_FD)
+        Xi[:, k] = (grad(_state(mesh, e=e)) - grad(_state(mesh, e=-e))) / (2 * H_FD)
     assert _rel(Xi, ev.xi) < 1e-6
     # the strain derivatives of the energy
     E = lambda e: model.energy(_state(mesh, e=np.asarray(e, dtype=float)))  # noqa: E731
     h, I3 = 1e-4, np.eye(3)
-    dE = np.array([(E(h * I3[k]) - E(-h * I3[k])) / (2 * h) for k in range(3)])
-    assert _rel(dE, ev.dE_de) < 1e-6
+    dEde = np.array([(E(h * I3[k]) - E(-h * I3[k])) / (2 * h) for k in range(3)])
+    assert _rel(dEde, ev.dE_de) < 1e-6
 
 
 def test_anisotropic_tension_breaks_isotropy():

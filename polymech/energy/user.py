@@ -269,6 +269,8 @@ class UserTerm(EnergyTerm):
         self._given = {k: params.get(k, defaults.get(k, _MISSING)) for k in self.names}
         self._values = None  # per-element arrays once bound
         self.kernel = _kernel(fn, self.support, self.names)
+        #: (term file, function name) when loaded by :func:`polymech.energy.user_files.load_term`
+        self.source = None
 
     def _signature(self, fn):
         try:
@@ -465,18 +467,46 @@ class UserTerm(EnergyTerm):
             if order >= 2:
                 out.add_dense(outs[2])
 
+    def force_scale(self, mesh) -> np.ndarray:
+        """Per-element force scale at the state of ``mesh``, (n,): the largest corner force
+        plus the energy over the shortest side, |E|/L (nonzero at critical points too). The
+        relaxation takes its rounding floor and FIRE hand-over from it, as it takes K(|A| +
+        |A0|)L and Γ(P + |P0|) from the built-in terms."""
+        topo = mesh.topology
+        Yall = mesh.corner_positions()
+        if self.support == "cells":
+            groups = [(b.pos, b.cells) for b in topo.buckets]
+            n = topo.n_cells
+        else:
+            groups = [(topo.edges.pos, np.arange(topo.edges.n))]
+            n = topo.edges.n
+        out = np.zeros(n)
+        for pos, ids in groups:
+            if not len(ids):
+                continue
+            Y = Yall[pos]
+            Yc = Y - Y.mean(axis=1, keepdims=True)
+            e, g = self._evaluate(1, Yc, ids, self._params(ids))
+            side = np.linalg.norm(np.roll(Yc, -1, axis=1) - Yc, axis=2).min(axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.hypot(g[..., 0], g[..., 1]).max(axis=1) + np.abs(e) / side
+            out[ids] = np.where(np.isfinite(s), s, 0.0)
+        return out
+
     def change(self, Y, dY, ids):
         r"""E(Y + dY) − E(Y) per element.
 
-        For a step that is small against the element (largest corner displacement at most
+        For a step that is small against the element (largest corner displacement δ at most
         :data:`~polymech.tolerances.USER_TERM_CHANGE_STEP` × its shortest side) the change is
-        the integral of the directional derivative, :math:`\int_0^1 \nabla E(Y + t\,dY)\cdot dY
-        \,dt`, by 5-point Gauss–Legendre quadrature: no cancellation between two energies, so
-        it is accurate to rounding of the change itself (Newton's line search compares it with
-        predicted decreases far below the rounding of E), exact for energies polynomial of
-        degree ≤ 10 along the step and in error by O((|dY|/L)^10) otherwise. Larger steps
-        use the direct difference, whose rounding error ε|E| is then far below the change.
-        A non-finite trial energy counts as +inf (the step is refused).
+        the integral of the directional derivative, :math:`\int_0^1 \nabla E(Y + t\,dY)\cdot
+        dY\,dt`, by Gauss–Legendre quadrature — 3 points for δ up to
+        :data:`~polymech.tolerances.USER_TERM_CHANGE_TINY` × the side, else 5: no cancellation
+        between two energies, so it is accurate to the rounding of the change itself (Newton's
+        line search compares it with predicted decreases far below the rounding of E), exact
+        for energies polynomial of degree ≤ 6 (≤ 10) along the step, in error by
+        O((δ/L)^6) (O((δ/L)^10)) relative otherwise. Larger steps take the direct difference,
+        whose rounding error ε|E| is then far below the change. A non-finite trial energy
+        counts as +inf (the step is refused).
         """
         Y = np.asarray(Y, dtype=float)
         dY = np.asarray(dY, dtype=float)
@@ -486,34 +516,47 @@ class UserTerm(EnergyTerm):
         ids = np.asarray(ids)
         P = self._params(ids)
         Yc = Y - Y.mean(axis=1, keepdims=True)
-        t, w = _gauss_legendre()
-        rows = np.concatenate([Yc, Yc + dY] + [Yc + ti * dY for ti in t])
-        reps = 2 + len(t)
-        e, g = self._evaluate(1, rows, np.tile(ids, reps), np.tile(P, (reps, 1)))
-        direct = e[n:2 * n] - e[:n]
-        quad = np.einsum("q,qnkc,nkc->n", w, g[2 * n:].reshape(len(t), n, *Y.shape[1:]), dY)
         side = np.linalg.norm(np.roll(Yc, -1, axis=1) - Yc, axis=2).min(axis=1)
         step = np.abs(dY).max(axis=(1, 2))
-        small = step <= tol.USER_TERM_CHANGE_STEP * side
-        out = np.where(small, quad, direct)
-        finite = np.isfinite(e.reshape(reps, n)).all(axis=0) & \
-            np.isfinite(g.reshape(reps, n, -1)).all(axis=(0, 2))
-        return np.where(finite & np.isfinite(out), out, np.inf)
+        kind = np.where(step <= tol.USER_TERM_CHANGE_TINY * side, 0,
+                        np.where(step <= tol.USER_TERM_CHANGE_STEP * side, 1, 2))
+        out = np.empty(n)
+        for k in (0, 1, 2):
+            r = np.flatnonzero(kind == k)
+            if not len(r):
+                continue
+            y, d, i, p = Yc[r], dY[r], ids[r], P[r]
+            if k < 2:
+                t, w = _gauss_legendre(3 if k == 0 else 5)
+                q = len(t)
+                e, g = self._evaluate(1, np.concatenate([y + ti * d for ti in t]),
+                                      np.tile(i, q), np.tile(p, (q, 1)))
+                v = np.einsum("q,qnkc,nkc->n", w, g.reshape(q, len(r), *y.shape[1:]), d)
+                ok = np.isfinite(g.reshape(q, len(r), -1)).all(axis=(0, 2))
+            else:
+                q = 2
+                e = self._evaluate(1, np.concatenate([y, y + d]), np.tile(i, 2),
+                                   np.tile(p, (2, 1)))[0]
+                v = e[len(r):] - e[:len(r)]
+            ok = np.isfinite(e.reshape(q, len(r))).all(axis=0) & np.isfinite(v) & \
+                (ok if k < 2 else True)
+            out[r] = np.where(ok, v, np.inf)
+        return out
 
     def __repr__(self):
         return f"{type(self).__name__}({self.name}, parameters={list(self.names)})"
 
 
-_GL = None
+_GL = {}
 
 
-def _gauss_legendre():
-    """5-point Gauss–Legendre nodes and weights on [0, 1]."""
-    global _GL
-    if _GL is None:
-        x, w = np.polynomial.legendre.leggauss(5)
-        _GL = (0.5 * (x + 1.0), 0.5 * w)
-    return _GL
+def _gauss_legendre(n):
+    """n-point Gauss–Legendre nodes and weights on [0, 1]."""
+    r = _GL.get(n)
+    if r is None:
+        x, w = np.polynomial.legendre.leggauss(n)
+        r = _GL[n] = (0.5 * (x + 1.0), 0.5 * w)
+    return r
 
 
 class CellTerm(UserTerm):

@@ -169,6 +169,8 @@ def load_term(file, function, kind="cell", params=None, mesh=None, *, strict=Tru
                                  f"(give --param {k}=VALUE, a value in the scene's term "
                                  "table, or mesh cell data of that name)")
     term = cls(fn, **kw)
+    term.source = (os.fspath(Path(file) if base is None or Path(file).is_absolute()
+                             else Path(base) / file), function)
     if mesh is not None:
         term = term.for_mesh(mesh)
     return term

@@ -27,11 +27,15 @@ def rounding_floor(model, mesh):
         s += np.asarray(par["Gamma"]) * (P + np.abs(par["P0"]))
     t = model.term("tension")
     lam = float(np.abs(t.Lambda).max()) if t is not None else 0.0
-    fscale = float(s.max() if len(s) else 0.0) + lam
+    # terms with other parameters (user-defined ones) estimate their own per-element scale
+    own = [np.asarray(t.force_scale(mesh)) for t in model.terms if hasattr(t, "force_scale")]
+    own_max = sum(float(o.max(initial=0.0)) for o in own)
+    own_mean = sum(float(o.mean()) for o in own if len(o))
+    fscale = float(s.max() if len(s) else 0.0) + lam + own_max
     nnz = len(mesh.indices)
     f_floor = 64 * eps * fscale
     s_floor = 64 * eps * fscale * L * np.sqrt(nnz) / max(mesh.area(), 1e-300)
-    return f_floor, s_floor, float(np.mean(s)) + lam
+    return f_floor, s_floor, float(np.mean(s)) + lam + own_mean
 
 
 class Context:
