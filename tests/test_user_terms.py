@@ -109,6 +109,32 @@ def test_energy_change_matches_builtin(mesh, params):
     assert b.energy_change(Y, du[mesh.indices]) == pytest.approx(pred, rel=1e-6)
 
 
+def _log_area(xp, xy):
+    x, y = xy[:, 0], xy[:, 1]
+    return -xp.log(0.5 * xp.sum(x * xp.roll(y, -1) - y * xp.roll(x, -1)))
+
+
+def test_energy_change_of_an_impossible_step_is_infinite(mesh):
+    """A trial step that leaves the term's domain is refused (+inf), not an error."""
+    model = pm.Model(mesh, [pm.CellTerm(_log_area)])
+    Y = mesh.corner_positions()
+    assert np.isfinite(model.assembler.energy_change(Y, 1e-3 * np.ones_like(Y)))
+    c = mesh.offsets[0]
+    dY = np.zeros_like(Y)
+    x = Y[c:mesh.offsets[1], 0]
+    dY[c:mesh.offsets[1], 0] = -2.0 * (x - x.mean())  # cell 0 mirrored: negative area
+    assert model.assembler.energy_change(Y, dY) == np.inf
+
+
+def test_user_terms_give_the_relaxation_a_force_scale(mesh, params):
+    from polymech.relaxation.context import rounding_floor
+
+    a = rounding_floor(builtin(mesh, params), mesh)
+    b = rounding_floor(reimplemented(mesh, params), mesh)
+    assert b[2] > 0 and 0.01 < b[2] / a[2] < 100  # FIRE hands over at a comparable force
+    assert b[0] > 0
+
+
 def test_reimplementation_same_ground_state_and_moduli(mesh, params):
     """From the same start both models relax to the same state and moduli (to 1e-12)."""
     p = dict(params, P0=np.full(mesh.n_cells, 3.3), Lambda=0.02 * params["Lambda"])
@@ -390,6 +416,23 @@ def test_cli_user_terms(hexfile, capsys):
     assert d["status"] == "ok"
     C = np.array(d["relaxed"]["C"])
     assert abs(C[1, 1] - C[0, 0]) > 0.5  # alpha defaults to 0.5: C11 != C22
+
+
+def test_cli_user_terms_alone_reproduce_the_vertex_model(hexfile, capsys):
+    """Without --p0/--r the model is the user terms alone: here the vertex model itself."""
+    from polymech.cli import main
+
+    assert main(["moduli", hexfile, "--p0", "3.6", "--r", "1", "--json", "-q"]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert main(["moduli", hexfile, "--json", "-q",
+                 "--cell-term", f"{VERTEX}:area_elasticity",
+                 "--cell-term", f"{VERTEX}:perimeter_elasticity",
+                 "--param", "K=1", "--param", "A0=1", "--param", "Gamma=1",
+                 "--param", "P0=3.6"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    for k in ("affine", "relaxed"):
+        assert _rel(got[k]["C"], ref[k]["C"]) < 1e-12
+    assert got["energy"] == pytest.approx(ref["energy"], rel=1e-12)
 
 
 @pytest.mark.parametrize("extra, message", [
