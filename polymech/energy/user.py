@@ -46,7 +46,6 @@ naming the extra.
 from __future__ import annotations
 
 import copy
-import inspect
 import logging
 import os
 import time
@@ -273,6 +272,8 @@ class UserTerm(EnergyTerm):
         self.source = None
 
     def _signature(self, fn):
+        import inspect
+
         try:
             sig = inspect.signature(fn)
         except (TypeError, ValueError):
