@@ -4,6 +4,16 @@ import pytest
 import polymech as pm
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _one_blas_thread():
+    """Tests are many small problems on a 2-core machine: one BLAS/MKL thread each is faster
+    than two fighting (a 280×280 eigh: 0.02 s against 0.6 s under load) and deterministic."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        yield
+
+
 def random_model(mesh, seed=0, tension=True):
     """Vertex model with random per-cell parameters and (optionally) per-edge tension."""
     rng = np.random.default_rng(seed)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 
 from .common import EXIT_FLAGGED, EXIT_OK, integer, print_json
 
@@ -23,6 +24,38 @@ def add_parser(sub):
                    help="validate the scene and print its points; compute nothing")
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+
+
+class SweepProgress:
+    """Progress of a sweep on stderr: a tqdm bar on a terminal, a line per point otherwise."""
+
+    def __init__(self):
+        self.bar, self.t0 = None, time.perf_counter()
+
+    def __call__(self, done, total, pr):
+        if pr is None:
+            if sys.stderr.isatty():
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, initial=done, unit="point", file=sys.stderr,
+                                desc="polymech run")
+            elif done:
+                print(f"polymech run: {done}/{total} points already in the file",
+                      file=sys.stderr, flush=True)
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(str(pr.result.status))
+            return
+        values = ", ".join(f"{k}={v:g}" for k, v in pr.values.items()) or "single point"
+        print(f"polymech run: point {pr.index} ({values}) {pr.result.status} in "
+              f"{pr.seconds:.1f} s — {done}/{total} done, {time.perf_counter() - self.t0:.0f} s "
+              "elapsed", file=sys.stderr, flush=True)
+
+    def close(self):
+        """Close the bar (if any)."""
+        if self.bar is not None:
+            self.bar.close()
 
 
 def run(args, argv):
@@ -46,8 +79,13 @@ def run(args, argv):
                   f"{', '.join(scene.axes) or 'no axis'} -> {out_file}")
         return EXIT_OK
     workers = args.workers or (1 if scene.warm_start else (os.cpu_count() or 1))
-    res = run_scene(scene, workers=workers, dask=args.dask, scheduler=args.scheduler,
-                    force=args.force, quiet=args.quiet)
+    bar = None if args.quiet else SweepProgress()
+    try:
+        res = run_scene(scene, workers=workers, dask=args.dask, scheduler=args.scheduler,
+                        force=args.force, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
     if args.json:
         print_json({k: v for k, v in res.items() if k != "table"})
     else:

@@ -94,13 +94,18 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         state, last_ev = out.state, out.evaluation
         if out.kind == "topology":
             n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
-            new = topology.apply(state, opts, ctx.tlog, ctx.timings, ctx.forced_t1)
-            ctx.forced_t1 = []
+            forced, ctx.forced_t1 = ctx.forced_t1, []
+            new = topology.apply(state, opts, ctx.tlog, ctx.timings, forced)
+            if new is None and forced:  # a turning edge that cannot be swapped: go on without
+                ctx.unswappable.update(forced)
+                continue
             if new is None:
                 status = Status.NOT_CONVERGED
                 message = "T1/T2 transitions are due but none could be applied"
                 break
             state = new
+            ctx.unswappable.clear()  # edge ids of the old topology
+            ctx.fold_counts.clear()
             ctx.set_tolerances(state.model, state.mesh)
             batch = ctx.tlog.n_t1 + ctx.tlog.n_t2 - n_before
             if batch > BIG_BATCH * state.mesh.n_cells and ctx.n_fallbacks < 10:

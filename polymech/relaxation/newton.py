@@ -83,7 +83,8 @@ def newton(state, ctx) -> Outcome:
         coll = ctx.collapsed(state)
         if len(coll) or ((opts.t1 or opts.t2) and topology.pending(state, opts, urgent=True)):
             return Outcome("topology" if not len(coll) else "collapsed", state, ev, coll)
-        turning = [e for e, cnt in ctx.fold_counts.items() if cnt >= FOLD_T1]
+        turning = [e for e, cnt in ctx.fold_counts.items()
+                   if cnt >= FOLD_T1 and e not in ctx.unswappable]
         if opts.t1 and turning:
             ctx.fold_counts.clear()
             ctx.forced_t1 = turning

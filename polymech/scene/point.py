@@ -57,8 +57,16 @@ def build_mesh(scene, values):
 
     m = scene.mesh
     if "file" in m:
+        import os
+
+        from ..io.labels import IMAGE_EXT, read_image_mesh
+
+        path = scene.path(m["file"])
+        if os.path.splitext(path)[1].lower() in IMAGE_EXT:
+            # pixels → the dimensionless model (A0 = the mean cell area)
+            return read_image_mesh(path)[0]
         box = None if "box" not in m else np.asarray(m["box"], dtype=float).reshape(2, 2)
-        mesh = read_mesh(scene.path(m["file"]), box=box)
+        mesh = read_mesh(path, box=box)
         if m.get("unit_area"):
             mesh = mesh.scaled(1.0 / np.sqrt(np.mean(mesh.cell_areas())))
         return mesh

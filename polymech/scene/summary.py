@@ -4,13 +4,16 @@ requested modulus over the swept axes."""
 
 from __future__ import annotations
 
-import itertools
+import csv
+import json
 import logging
 import os
 
 import numpy as np
 
-from .sweep import MODULI_KEYS, summary_rows, write_csv
+from ..io.results import atomic_path
+
+MODULI_KEYS = ("G", "K", "Y", "nu", "G_xy")
 
 log = logging.getLogger(__name__)
 
@@ -119,3 +122,40 @@ def plot_sweep(scene, rows, png, keys):
     fig.savefig(png, dpi=120)
     plt.close(fig)
     return png
+
+
+def summary_rows(scene, path):
+    """One dict per point of a complete results file: axes, status, moduli, diagnostics."""
+    import h5py
+
+    rows = []
+    with h5py.File(path, "r") as f:
+        for k in sorted(f["points"], key=int):
+            g = f["points"][k]
+            row = {"index": int(k), **json.loads(g.attrs["values"])}
+            st = g["state"].attrs
+            row["status"] = st.get("status", "")
+            for name in ("affine", "relaxed"):
+                grp = f"moduli/{name}"
+                for m in MODULI_KEYS:
+                    key = m if name == "relaxed" else f"{m}_aff"
+                    row[key] = float(g[grp].attrs[m]) if grp in g and m in g[grp].attrs \
+                        else float("nan")
+            row.update(energy=float(st.get("energy", np.nan)),
+                       max_force=float(st.get("max_force", np.nan)),
+                       n_t1=int(st.get("n_t1", 0)), n_t2=int(st.get("n_t2", 0)),
+                       seconds=float(g.attrs.get("seconds", np.nan)))
+            rows.append(row)
+    return rows
+
+
+def write_csv(rows, path):
+    """The summary table as CSV (atomically)."""
+    if not rows:
+        return None
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    return path

@@ -13,13 +13,11 @@ the main process writes.
 
 from __future__ import annotations
 
-import csv
 import datetime as _dt
 import json
 import logging
 import os
 import shutil
-import sys
 import time
 
 import numpy as np
@@ -33,7 +31,6 @@ log = logging.getLogger(__name__)
 
 SCHEMA = "polymech-sweep"
 SCHEMA_VERSION = 1
-MODULI_KEYS = ("G", "K", "Y", "nu", "G_xy")
 
 
 def _points_dir(path):
@@ -141,43 +138,13 @@ def _write_main(scene, path, done, consolidate=False):
         shutil.rmtree(folder, ignore_errors=True)
 
 
-class _Progress:
-    """A tqdm bar on a terminal, plain lines otherwise (stderr)."""
-
-    def __init__(self, total, done, quiet):
-        self.quiet, self.total, self.n = quiet, total, done
-        self.t0 = time.perf_counter()
-        self.bar = None
-        if not quiet and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=done, unit="point", file=sys.stderr,
-                            desc="polymech run")
-
-    def update(self, pr):
-        self.n += 1
-        if self.quiet:
-            return
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix_str(f"{pr.result.status}")
-            return
-        el = time.perf_counter() - self.t0
-        print(f"polymech run: point {pr.index} ({_label(pr.values)}) {pr.result.status} in "
-              f"{pr.seconds:.1f} s — {self.n}/{self.total} done, {el:.0f} s elapsed",
-              file=sys.stderr, flush=True)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
 def _label(values):
     return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
                      for k, v in values.items()) or "single point"
 
 
-def run_scene(scene, *, workers=1, dask=False, scheduler=None, force=False, quiet=False):
+def run_scene(scene, *, workers=1, dask=False, scheduler=None, force=False, progress=None,
+              quiet=None):
     """Run every point of ``scene`` not yet in its results file.
 
     Parameters
@@ -191,8 +158,11 @@ def run_scene(scene, *, workers=1, dask=False, scheduler=None, force=False, quie
         The address of a running Dask scheduler (``tcp://host:8786``).
     force : bool
         Discard a results file made by another scene.
-    quiet : bool
-        No progress on stderr.
+    progress : callable, optional
+        Called as ``progress(done, total, point_result)`` after every finished point (and
+        once as ``progress(done, total, None)`` before the first): the command line's bar.
+    quiet : ignored
+        (Kept for callers of earlier versions: the library reports nothing by itself.)
 
     Returns
     -------
@@ -208,17 +178,18 @@ def run_scene(scene, *, workers=1, dask=False, scheduler=None, force=False, quie
     if scene.warm_start and (workers > 1 or dask or scheduler):
         raise SceneError("[sweep] warm_start runs the points one after the other: use one "
                          "local worker (--workers 1)")
-    prog = _Progress(len(pts), len(done), quiet)
     statuses = {}
-    try:
-        for pr in _execute(scene, todo, workers, dask, scheduler):
-            _write_point(scene, path, pr)
-            done.add(pr.index)
-            _write_main(scene, path, done)
-            statuses[str(pr.result.status)] = statuses.get(str(pr.result.status), 0) + 1
-            prog.update(pr)
-    finally:
-        prog.close()
+    if progress is not None:
+        progress(len(done), len(pts), None)
+    for pr in _execute(scene, todo, workers, dask, scheduler):
+        _write_point(scene, path, pr)
+        done.add(pr.index)
+        _write_main(scene, path, done)
+        statuses[str(pr.result.status)] = statuses.get(str(pr.result.status), 0) + 1
+        log.info("point %d (%s): %s in %.1f s", pr.index, _label(pr.values), pr.result.status,
+                 pr.seconds)
+        if progress is not None:
+            progress(len(done), len(pts), pr)
     if len(done) == len(pts) and os.path.isdir(_points_dir(path)):
         _write_main(scene, path, done, consolidate=True)
     out = {"file": path, "n_points": len(pts), "computed": len(todo),
@@ -290,40 +261,3 @@ def _dask(scene, todo, workers, scheduler):
         client.close()
         if cluster is not None:
             cluster.close()
-
-
-def summary_rows(scene, path):
-    """One dict per point of a complete results file: axes, status, moduli, diagnostics."""
-    import h5py
-
-    rows = []
-    with h5py.File(path, "r") as f:
-        for k in sorted(f["points"], key=int):
-            g = f["points"][k]
-            row = {"index": int(k), **json.loads(g.attrs["values"])}
-            st = g["state"].attrs
-            row["status"] = st.get("status", "")
-            for name in ("affine", "relaxed"):
-                grp = f"moduli/{name}"
-                for m in MODULI_KEYS:
-                    key = m if name == "relaxed" else f"{m}_aff"
-                    row[key] = float(g[grp].attrs[m]) if grp in g and m in g[grp].attrs \
-                        else float("nan")
-            row.update(energy=float(st.get("energy", np.nan)),
-                       max_force=float(st.get("max_force", np.nan)),
-                       n_t1=int(st.get("n_t1", 0)), n_t2=int(st.get("n_t2", 0)),
-                       seconds=float(g.attrs.get("seconds", np.nan)))
-            rows.append(row)
-    return rows
-
-
-def write_csv(rows, path):
-    """The summary table as CSV (atomically)."""
-    if not rows:
-        return None
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-    return path
