@@ -16,8 +16,8 @@ cost for one frequency.
 4. Exact route at the same 100 frequencies (real 2n PARDISO form), and SciPy's complex SuperLU
    at a few of them, per-frequency time.
 5. Time-domain protocol (BDF2, 32 steps per period, 2 + 2 + 1 periods) at ω = 1: time per step
-   and in all, its error against C*(iω) and against C*(s_h), and how many periods a transient
-   of the slowest rate needs to die out.
+   and in all, its error against C*(iω) and against C*(s_h), and the cost of 1e-6 by BDF2's
+   Δt² (extrapolated).
 
 ``--threads N`` sets the BLAS/MKL threads before numpy loads (the machine may be shared).
 """
@@ -187,21 +187,28 @@ def main(argv=None):
     Cs = red.C_aff - red.transfer([td.symbol])[0] / red.area
     e_iw = abs(td.modulus - G) / abs(G)
     e_sh = abs(td.modulus - SHEAR @ Cs @ SHEAR) / abs(G)
-    periods_needed = 20.0 / slow * w / (2 * np.pi)
+    # BDF2's error falls as Δt²: the steps per period it needs for 1e-6 (5 periods, as here)
+    steps_1e6 = 32 * np.sqrt(max(e_iw, 1e-300) / 1e-6)
+    sec_1e6 = steps_1e6 * 5 * td.seconds_per_step
+    fast6 = next((r for r in rows if r["route"] == "fast" and r["tol"] == 1e-6), None)
     out["time_domain"] = {"omega": w, "seconds": t_td, "steps": td.n_steps,
                           "seconds_per_step": td.seconds_per_step,
                           "newton_per_step": td.newton_iterations / td.n_steps,
                           "error_vs_iw": e_iw, "error_vs_symbol": e_sh,
-                          "periods_for_slowest_transient": periods_needed,
-                          "extrapolated_seconds": periods_needed * 32 * td.seconds_per_step}
-    print(f"time domain (BDF2, 32 steps/period, {td.n_steps} steps): {t_td:.1f} s, "
-          f"{td.seconds_per_step * 1e3:.1f} ms per step "
+                          "steps_per_period_for_1e-6": steps_1e6,
+                          "extrapolated_seconds_for_1e-6": sec_1e6}
+    print(f"time domain (BDF2, 32 steps/period, ramp 2 + settle 2 + measure 1 periods, "
+          f"{td.n_steps} steps): {t_td:.1f} s, {td.seconds_per_step * 1e3:.1f} ms per step "
           f"({td.newton_iterations / td.n_steps:.2f} chord iterations); G* error "
-          f"{e_iw:.1e} against C*(iω) (the Δt error), {e_sh:.1e} against C*(s_h) (transient)")
-    print(f"  a transient at the slowest rate needs ~{periods_needed:.0f} periods at ω = {w:g} "
-          f"to fall by e^-20: ~{out['time_domain']['extrapolated_seconds']:.0f} s per frequency, "
-          f"against {min((r['seconds'] for r in rows), default=float('nan')):.1f} s for all "
-          f"{len(omega)} by the fast route")
+          f"{e_iw:.1e} against C*(iω) (the Δt error), {e_sh:.1e} against C*(s_h) (transient "
+          "and non-linear floor)")
+    print(f"  for 1e-6 BDF2 needs ~{steps_1e6:.0f} steps per period: ~{sec_1e6:.0f} s for this "
+          f"one frequency, against "
+          + (f"{fast6['seconds']:.1f} s for all {len(omega)} by the fast route at tol 1e-6"
+             if fast6 else "the fast route"))
+    if np.isfinite(slow):
+        print(f"  (a transient at the slowest rate lives {1 / slow:.3g} time units, "
+              f"{w / slow / (2 * np.pi):.0f} periods; the smooth ramp hardly excites it)")
     out["schur_seconds"] = ts
     print("static Schur runs: " + ", ".join(f"{x:.2f}" for x in ts) + " s")
     if args.json:

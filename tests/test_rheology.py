@@ -280,6 +280,16 @@ def test_unrelaxed_state_is_flagged_not_nan():
     assert ok.status == "ok" and ok.mesh is not mesh
 
 
+def test_collapsed_relaxation_is_flagged(tmp_path):
+    mesh = pm.generate.hexagonal(2, 2)
+    res = pm.rheology(pm.Model.vertex_model(mesh, -1.0, 1.0), mesh, [1.0, 2.0], relax=True)
+    assert res.status == "collapsed" and "collapsed" in res.message
+    d = res.to_dict()  # no response: JSON nulls under a flagged status, never a bare NaN
+    assert d["status"] == "collapsed" and d["storage"]["G"] == [None, None]
+    write_rheology(tmp_path / "c.h5", res)
+    assert read_rheology(tmp_path / "c.h5").attrs["status"] == "collapsed"
+
+
 def test_fast_route_out_of_basis_is_flagged(solids):
     r = solids[64]
     res = pm.rheology(r.model, r.mesh, OMEGA, max_basis=12, tol=1e-12)

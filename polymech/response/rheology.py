@@ -479,7 +479,8 @@ def rheology(model, mesh, omega, friction=1.0, *, method="fast", tol=RHEOLOGY_TO
     sv = np.linalg.svd(B, compute_uv=False) if B.size else np.zeros(0)
     n_coupled = int((sv > singular_tol * nx).sum())
     gram = B.T @ B
-    Xs = frame.hplus(Xr)
+    Xs, static_residual = frame.pinned_solve(Xr)
+    Xs = frame.range_project(Xs)
     C_rel = C_aff - (Xr.T @ Xs) / A
     C_rel = 0.5 * (C_rel + C_rel.T)
     timings["static"] = time.perf_counter() - t1
@@ -515,6 +516,8 @@ def rheology(model, mesh, omega, friction=1.0, *, method="fast", tol=RHEOLOGY_TO
     # ---- diagnostics and status
     static = _static_result(model, mesh, ev, frame, C_aff, C_rel, Xs, A, null_fraction,
                             rres, backend)
+    static.residual = np.full(3, static_residual)
+    static.timings = dict(timings)
     cm = complex_moduli(C)
     storage = {k: np.real(cm[k]).astype(float) for k in NAMES}
     loss = {k: np.imag(cm[k]).astype(float) for k in NAMES}
