@@ -4,6 +4,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import polymech as pm
 
@@ -53,6 +54,7 @@ def test_disordered_ensemble_scene_runs(tmp_path):
 
 
 def test_user_terms_gallery_example_runs(capsys):
+    pytest.importorskip("jax", reason="the gallery needs the jax extra")
     mod = _load("user_terms_gallery")
     assert mod.main(["--nx", "2", "--ny", "2"]) == 0
     out = capsys.readouterr().out

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from polymech.cli import main
-from polymech.errors import SceneError
 from polymech.scene import load_scene, parse_scene, run_point, run_scene
 
 BASE = """
@@ -179,6 +178,7 @@ def test_processes_equal_serial_and_rerun_skips(tmp_path):
     text = SWEEP.replace("r = [0.5, 1.0, 2.0]", "r = [1.0]")
     ra = run_scene(load_scene(write(tmp_path / "a", text)), workers=1, quiet=True)
     rb = run_scene(load_scene(write(tmp_path / "b", text)), workers=2, quiet=True)
+    assert rb["computed"] == ra["computed"] == 3
     _equal(_values(tmp_path / "a" / "out.h5"), _values(tmp_path / "b" / "out.h5"))
     again = run_scene(load_scene(tmp_path / "a" / "s.toml"), workers=1, quiet=True)
     assert again["computed"] == 0 and again["skipped_points"] == 3 == ra["n_points"]

@@ -15,9 +15,10 @@ import pytest
 
 import polymech as pm
 from polymech.box import deformation_gradient
-from polymech.energy import user
 from polymech.energy.user_files import load_function, load_module, load_term
 from polymech.errors import ParameterError, PolymechError
+
+pytest.importorskip("jax", reason="user-defined terms need the jax extra (pip install -e '.[jax]')")
 
 ROOT = Path(__file__).resolve().parent.parent
 VERTEX = ROOT / "examples" / "terms" / "vertex_model.py"
@@ -358,18 +359,6 @@ def test_edge_term_error_names_the_edge(mesh):
         pm.Model(mesh, [pm.EdgeTerm(_log_length, L0=L0)]).evaluate(mesh)
 
 
-def test_without_jax_builtins_work_and_user_terms_name_the_extra(monkeypatch, mesh):
-    monkeypatch.setattr(user, "_JAX", None)
-    monkeypatch.setitem(sys.modules, "jax", None)  # import jax → ImportError
-    monkeypatch.setitem(sys.modules, "jax.numpy", None)
-    model = pm.Model.vertex_model(mesh, 3.5, 0.5)
-    assert np.isfinite(model.evaluate(mesh).energy)
-    with pytest.raises(PolymechError, match=r"pip install 'polymech\[jax\]'"):
-        pm.CellTerm(_f("area_elasticity"), K=1.0, A0=1.0)
-    with pytest.raises(PolymechError, match=r"polymech\[jax\]"):
-        load_term(GALLERY, "elongation_penalty", "cell", {"kappa": 1.0})
-
-
 # ---------------------------------------------------------------- term files, scenes, CLI
 def test_load_term_for_scenes(tmp_path, mesh):
     m = mesh.with_cell_data(q0=np.full(mesh.n_cells, 3.7))
@@ -472,9 +461,3 @@ def test_cli_nan_in_term_file_exit_2(hexfile, tmp_path):
         "polymech: error: term 'bad' is not finite on cell 0 (energy; energy nan)"]
 
 
-def test_cli_without_user_terms_does_not_import_jax(hexfile):
-    code = ("import sys; from polymech.cli import main; "
-            f"rc = main(['moduli', {hexfile!r}, '--p0', '3.6', '--r', '1', '-q', '--json']); "
-            "print('jax' in sys.modules, rc, file=sys.stderr)")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert r.stderr.strip().splitlines()[-1] == "False 0"

@@ -309,7 +309,6 @@ def cells_to_mesh(cells, *, edge_points=0, merge_tol=0.0, labels=None, pixel_siz
 def _assemble(g, k, keep, canon, vid, nv, cr, C, pixel_size):
     """The mesh with ``k[c]`` points along every kept chain c (equal for a chain and its
     twin), junction vertices first."""
-    m = g.n_chains
     cl = g.chain_left
     kc = np.where(canon, k, 0)
     base = nv + np.concatenate([[0], np.cumsum(kc)[:-1]])
