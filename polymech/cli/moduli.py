@@ -50,7 +50,7 @@ def add_parser(sub):
     m.add_argument("--force-tol", type=number("--force-tol", low=0, high=1.0, low_open=True),
                    default=tol.FORCE_TOL, help="convergence: largest vertex force")
     m.add_argument("--max-iter", type=int, default=None,
-                   help="relaxation iteration budget (default: scales with the mesh)")
+                   help="relaxation: Newton iteration budget (default 1000)")
     m.add_argument("--bulk-rows", type=int, default=None, metavar="K",
                    help="open patch: also the bulk estimate from the cells at least K rows "
                         "from the boundary (polymech.response.bulk)")

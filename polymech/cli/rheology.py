@@ -55,7 +55,7 @@ def add_parser(sub):
     m.add_argument("--force-tol", type=number("--force-tol", low=0, high=1.0, low_open=True),
                    default=tol.FORCE_TOL, help="relaxation: largest vertex force")
     m.add_argument("--max-iter", type=integer("--max-iter", low=1), default=None,
-                   help="relaxation iteration budget (default: scales with the mesh)")
+                   help="relaxation: Newton iteration budget (default 1000)")
     m.add_argument("--plot", metavar="PNG", help="write the log-log G', G'' plot")
     m.add_argument("-o", "--output", help="write the HDF5 results file (.h5)")
     m.add_argument("--json", action="store_true", help="print one JSON object on stdout")

@@ -26,9 +26,9 @@ What a state carries:
 * field data — ``box``, ``p0``, ``r``, ``status`` (and ``message``), ``status_code``,
   ``C_affine``, ``C_relaxed``, ``G``, ``K``, ``Y``, ``nu``, ``G_xy`` (relaxed) and
   ``*_affine``, ``energy``, ``max_force``, ``tissue_stress``, ``n_t1``, ``n_t2``,
-  ``n_zero_modes``. Texts (``status``, ``message``, a series' ``mode`` / ``point``) are 8-bit
-  character arrays of their UTF-8 bytes (:func:`decode_text`), not VTK string arrays, which
-  meshio cannot read; ``status_code`` indexes :data:`STATUS_CODES` (0 = ok).
+  ``n_zero_modes``, ``n_negative_modes``. Texts (``status``, ``message``, a series' ``mode`` /
+  ``point``) are 8-bit character arrays of their UTF-8 bytes (:func:`decode_text`), not VTK
+  string arrays, which meshio cannot read; ``status_code`` indexes :data:`STATUS_CODES` (0 = ok).
 
 Periodic meshes are written **unwrapped**: every cell is drawn whole from its own corners
 (``vertices[indices] + images @ box``), shifted by a lattice vector so that its centroid lies

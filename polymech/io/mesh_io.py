@@ -1,6 +1,6 @@
 """Read and write polygon meshes.
 
-Reading (CONVENTIONS.md §4): ``.vtu``/``.vtk``/``.vtp`` through VTK (pyvista), which keeps cell
+Reading (CONVENTIONS.md §4): ``.vtu``/``.vtk``/``.vtp`` through VTK itself (``vtkmodules``), which keeps cell
 order and field data; every other meshio format through meshio; ``.h5`` is polymech's own
 results file (:mod:`polymech.io.results`) or a tyssue dataset (:mod:`polymech.io.tyssue`);
 ``.npy``/``.png``/``.tif`` are label images (:mod:`polymech.io.labels`, pixel units). Cells may be polygons of mixed sizes, triangles

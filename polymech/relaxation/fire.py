@@ -44,6 +44,12 @@ MAX_BAD = 50  # consecutive refused steps before the phase gives up ("stuck")
 VANISHING = 1e-4  # × mean edge: an edge this short that no T1 can take ends the phase
 
 
+def _dot(a, b) -> float:
+    """Σ a·b over (V, 2) arrays, without BLAS: a threaded BLAS dot of a few 10⁴ numbers costs
+    milliseconds when its threads find the cores busy (measured: 2.7 ms against 23 µs idle)."""
+    return float(np.einsum("ij,ij->", a, b))
+
+
 def vertex_mass(state, ctx) -> float:
     """Mean |diag H| at ``state`` (one local-Hessian pass, no sparse matrix)."""
     diag, _ = state.assembler.diagonal(state.corners(), mixed=False)
@@ -117,7 +123,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             out = Outcome("handover", state, ev)
             break
         f = -ev.gradient * sv
-        P = float(np.vdot(f, v))
+        P = _dot(f, v)
         if P > 0:
             n_pos += 1
             if n_pos > N_DELAY:
@@ -134,7 +140,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         v[(f * v).sum(axis=1) < 0] = 0.0  # local damping (see the module docstring)
         v += dt * f
         if P > 0:
-            nf, nv = np.sqrt(np.vdot(f, f)), np.sqrt(np.vdot(v, v))
+            nf, nv = np.sqrt(_dot(f, f)), np.sqrt(_dot(v, v))
             if nf > 0:
                 v = (1 - alpha) * v + alpha * (nv / nf) * f
         du = dt * sv * v

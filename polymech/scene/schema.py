@@ -21,7 +21,6 @@ GENERATORS = ("hexagonal", "tilted", "phi", "voronoi")
 MODULI = ("affine", "relaxed")
 COMPONENTS = ("C", "G", "K", "Y", "nu", "G_xy")
 FIELDS = ("nonaffine",)
-QUANTITIES = ("energy", "stress", "forces")
 #: axes a sweep may run over (besides per-cell parameter scales ``<name>_scale``)
 AXES = ("p0", "r", "seed", "tension")
 SCALE_AXES = ("K_scale", "A0_scale", "Gamma_scale", "P0_scale")
@@ -235,7 +234,7 @@ def _relax(t):
 
 def _compute(t):
     _keys("compute", t, {"moduli", "components", "fields", "method", "solver", "eps",
-                         "scheme", "spectrum", "quantities", "check"})
+                         "scheme", "spectrum", "check"})
     out = {"moduli": _subset("compute", "moduli", t.get("moduli", list(MODULI)), MODULI),
            "components": _subset("compute", "components", t.get("components", list(COMPONENTS)),
                                  COMPONENTS),
@@ -246,9 +245,7 @@ def _compute(t):
            "eps": _num("compute", "eps", t.get("eps", 1e-3), low=0, high=0.49, low_open=True),
            "scheme": _str("compute", "scheme", t.get("scheme", "one-sided"),
                           ("one-sided", "central")),
-           "spectrum": _bool("compute", "spectrum", t.get("spectrum", False)),
-           "quantities": _subset("compute", "quantities",
-                                 t.get("quantities", ["energy", "stress"]), QUANTITIES)}
+           "spectrum": _bool("compute", "spectrum", t.get("spectrum", False))}
     chk = t.get("check", "auto")
     if chk not in (True, False, "auto"):
         raise SceneError(f"[compute] check must be true, false or \"auto\", got {chk!r}")
