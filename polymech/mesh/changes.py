@@ -74,15 +74,20 @@ def _swap_frame(topo, edge):
     return a, b, P, Q, R, S
 
 
-def t1_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
-    """Edges shorter than ``threshold`` whose swap is possible, shortest first (edge ids).
+def t1_candidates(mesh: PolygonMesh, threshold, among=None) -> np.ndarray:
+    """Edges shorter than ``threshold`` whose swap is possible, shortest first (edge ids);
+    only the edge ids ``among`` when given.
 
     Possible: both ends trivalent, four distinct cells around the edge, and the two cells that
     lose a side have at least four. On an open patch also the boundary swaps (module
     docstring): the outside counts as the fourth cell at a boundary vertex of two cells.
     """
     L = mesh.edge_lengths()
-    short = np.flatnonzero(L < threshold)
+    if among is None:
+        short = np.flatnonzero(L < threshold)
+    else:
+        among = np.unique(np.asarray(among, dtype=np.int64))
+        short = among[L[among] < threshold]
     if len(short) == 0:
         return short
     topo = mesh.topology

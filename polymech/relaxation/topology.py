@@ -52,12 +52,61 @@ def t1_threshold(mesh, opts) -> float:
     return opts.t1_threshold * float(np.mean(mesh.edge_lengths()))
 
 
+def _squeeze_cands(mesh, opts):
+    """Polygons of four or more sides whose area fell below the T2 area (× the mean cell
+    area), smallest first: cells squeezed flat with finite edges (seen near the rigidity
+    transition, p0 ≈ 3.9, where a small cell gains perimeter by thinning into a sliver). T2
+    removes triangles only; these are first reduced to a triangle (:func:`_squeeze`)."""
+    areas = mesh.cell_areas()
+    a = float(np.mean(np.abs(areas)))
+    topo = mesh.topology
+    cand = np.flatnonzero((areas < opts.t2_area * a) & (topo.sides > 3))
+    cand = [c for c in cand[np.argsort(areas[cand])]  # those with a swappable edge
+            if len(changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c)))]
+    return np.asarray(cand, dtype=np.int64)
+
+
+def _sides_of(mesh, c):
+    """Edge ids of the sides of cell ``c``."""
+    return mesh.topology.edges.side[mesh.offsets[c]:mesh.offsets[c + 1]]
+
+
+def _squeeze(mesh, model, opts, tlog, cell_ids):
+    """Reduce every squeezed polygon (:func:`_squeeze_cands`) to a triangle by T1 swaps of
+    its shortest swappable edge, one at a time (a handful of cells: each swap is its own
+    batch), so that the T2 step that follows removes it. The swaps are T1 records like any
+    other (their ``squeeze`` key names the cell). Returns (mesh, model, changed)."""
+    changed = False
+    for c in _squeeze_cands(mesh, opts):
+        for _ in range(int(mesh.topology.sides[c]) - 3):
+            cand = changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c))
+            if not len(cand):
+                break
+            thr = t1_threshold(mesh, opts)
+            e_old = model.energy(mesh)
+            new_mesh, recs = changes.t1(mesh, cand[:1], opts.t1_new_length * thr)
+            if not recs:
+                break
+            model = model.rebind(new_mesh)
+            r = recs[0]
+            r["energy_change"] = float(model.energy(new_mesh) - e_old)
+            r["cells"] = _orig(cell_ids, r["cells"])
+            r["squeeze"] = int(cell_ids[c])
+            key = frozenset(x for x in r["cells"] if x >= 0)
+            tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
+            tlog.t1.append(r)
+            mesh, changed = new_mesh, True
+        log.info("squeezed cell %d (area %.3g) to %d sides", int(cell_ids[c]),
+                 float(mesh.cell_areas()[c]), int(mesh.topology.sides[c]))
+    return mesh, model, changed
+
+
 def pending(state, opts, urgent=False) -> bool:
     """Is there a T1 or T2 to do at this state? With ``urgent``, only T2s and T1s of edges
     below a quarter of the threshold (collapsing: Newton defers the others to its end, so
     that one symbolic analysis serves more iterations and a batch holds more swaps)."""
     mesh = state.mesh
-    if opts.t2 and len(_t2_cands(mesh, opts)):
+    if opts.t2 and (len(_t2_cands(mesh, opts)) or len(_squeeze_cands(mesh, opts))):
         return True
     if opts.t1:
         thr = t1_threshold(mesh, opts)
@@ -84,6 +133,7 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=()) -> State | 
     mesh, model, cell_ids = state.mesh, state.model, state.cell_ids
     changed = False
     if opts.t2:
+        mesh, model, changed = _squeeze(mesh, model, opts, tlog, cell_ids)
         cand = _t2_cands(mesh, opts)
         if len(cand):
             new_mesh, recs, cmap = changes.t2(mesh, cand)

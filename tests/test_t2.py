@@ -1,0 +1,104 @@
+"""T2 transitions (issue 10): a shrinking cell is removed, counted, its id recorded; a polygon
+squeezed flat with finite edges is first reduced to a triangle by T1s; the tiling stays valid
+(cell areas sum to the box area, every check passes); with T2 off the state is `collapsed` and
+names the cell."""
+
+import numpy as np
+import pytest
+
+import polymech as pm
+from polymech.mesh.validate import validate
+from polymech.relaxation.options import RelaxOptions
+from polymech.relaxation.state import State
+from polymech.relaxation import topology
+
+
+def _box_area(mesh):
+    return abs(float(np.linalg.det(mesh.box)))
+
+
+def _valid(mesh):
+    validate(mesh)
+    a = mesh.cell_areas()
+    assert (a > 0).all()
+    assert a.sum() == pytest.approx(_box_area(mesh), rel=1e-12)
+
+
+def _flatten(mesh, c, factor):
+    """Cell ``c`` squashed onto its long axis (its width × ``factor``), neighbours following."""
+    lo, hi = mesh.offsets[c], mesh.offsets[c + 1]
+    Y = mesh.corner_positions()[lo:hi]
+    cen = Y.mean(axis=0)
+    w, V = np.linalg.eigh(np.cov((Y - cen).T))
+    long, short = V[:, 1], V[:, 0]
+    d = Y - cen
+    Yn = cen + np.outer(d @ long, long) + factor * np.outer(d @ short, short)
+    verts = mesh.vertices.copy()
+    verts[mesh.indices[lo:hi]] += Yn - Y
+    return mesh.with_geometry(verts)
+
+
+def _small_polygon(mesh, k):
+    sides, a = mesh.topology.sides, mesh.cell_areas()
+    cand = np.flatnonzero(sides == k)
+    return int(cand[np.argmin(a[cand])])
+
+
+@pytest.mark.parametrize("k", [4, 5])
+def test_squeezed_polygon_is_reduced_to_a_triangle_and_removed(k):
+    mesh0 = pm.generate.voronoi(300, seed=4)
+    c = _small_polygon(mesh0, k)
+    mesh = _flatten(mesh0, c, 1e-4)
+    assert mesh.cell_areas()[c] < 1e-3 * mesh.cell_areas().mean()  # a sliver, edges finite
+    _valid(mesh)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+    opts = RelaxOptions()
+    tlog = topology.TopologyLog()
+    state = State(model, mesh, True)
+    assert topology.pending(state, opts, urgent=True)
+    new = topology.apply(state, opts, tlog, {})
+    squeeze = [r for r in tlog.t1 if r.get("squeeze") == c]
+    assert len(squeeze) == k - 3
+    assert [r["cell"] for r in tlog.t2] == [c]
+    assert new.mesh.n_cells == mesh.n_cells - 1 and c not in new.cell_ids
+    assert new.mesh.n_vertices == mesh.n_vertices - 2
+    _valid(new.mesh)
+    for r in squeeze:
+        assert np.isfinite(r["energy_change"])
+
+
+def test_relaxation_with_t2_keeps_books_and_parameters():
+    """A cell that wants to vanish (A0 → 0, P0 = 0) shrinks, loses sides by T1s, is removed by
+    T2; the survivors keep their own parameters; the result is a force-balanced tiling."""
+    mesh = pm.generate.voronoi(120, seed=2)
+    c = _small_polygon(mesh, 5)
+    n = mesh.n_cells
+    K = np.linspace(0.8, 1.2, n)
+    A0 = np.ones(n)
+    P0 = np.full(n, 3.5)
+    A0[c], P0[c] = 1e-6, 0.0
+    model = pm.Model.vertex_model(mesh, K=K, A0=A0, Gamma=1.0, P0=P0)
+    rr = pm.relax(model, mesh)
+    assert rr.status == "ok", rr.message
+    assert rr.n_t2 == len(rr.t2_cells) == len(rr.t2_events) >= 1
+    assert c in rr.t2_cells.tolist()
+    assert rr.mesh.n_cells == n - rr.n_t2
+    kept = rr.cell_ids
+    assert len(kept) == rr.mesh.n_cells and not set(kept) & set(rr.t2_cells.tolist())
+    np.testing.assert_array_equal(rr.model.cell_parameters()["K"], K[kept])
+    assert rr.max_force <= 1e-10
+    _valid(rr.mesh)
+
+
+def test_without_t2_a_vanishing_cell_is_collapsed_and_named():
+    mesh = pm.generate.voronoi(120, seed=2)
+    c = _small_polygon(mesh, 5)
+    A0 = np.ones(mesh.n_cells)
+    P0 = np.full(mesh.n_cells, 3.5)
+    G = np.ones(mesh.n_cells)
+    A0[c], P0[c], G[c] = 0.0, 0.0, 100.0  # a strongly contracting cell: it must vanish
+    model = pm.Model.vertex_model(mesh, K=1.0, A0=A0, Gamma=G, P0=P0)
+    rr = pm.relax(model, mesh, RelaxOptions(t2=False))
+    assert rr.status == "collapsed"
+    assert str(c) in rr.message and c in rr.collapsed_cells.tolist()
+    assert rr.n_t2 == 0
