@@ -32,7 +32,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .. import linalg
 from ..errors import ParameterError
@@ -207,6 +206,8 @@ def _superlu(A):
     # A = H + iωZ is complex symmetric with a positive definite imaginary part, for which
     # elimination without pivoting is stable: symmetric mode, diagonal pivots, the fill of a
     # symmetric ordering
+    import scipy.sparse.linalg as spla  # on use: it costs 0.13 s of every CLI start-up
+
     lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                    options=dict(SymmetricMode=True))
     return lambda R: lu.solve(np.asarray(R, dtype=complex))
