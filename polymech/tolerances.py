@@ -15,6 +15,12 @@ STRESS_TOL = 1e-10
 #: Newton also needs its last step below this × the mean edge length (near a singular point of
 #: the ground-state manifold the force is small long before the state has converged)
 STEP_TOL = 1e-9
+#: forces and stress below this × their tolerances count as converged whatever the last step:
+#: near and in the compatible regime minima are degenerate (the energy quartic along soft
+#: directions), Newton's steps there shrink by ~1 % per iteration with forces at 1e-14, and
+#: the step test alone left 400-cell Voronoi tissues at p0 = 4 `not_converged` after 1000
+#: iterations
+STEP_WAIVER = 1e-3
 #: a state handed to the moduli is force balanced if its max force is below this (or 100 × the
 #: relaxation's own tolerance, when that was raised to the rounding floor)
 MODULI_FORCE_TOL = 1e-8

@@ -31,7 +31,7 @@ import numpy as np
 
 from .. import linalg
 from ..mesh.validate import self_intersections
-from ..tolerances import NEWTON_ACCEPT, NEWTON_MU0
+from ..tolerances import NEWTON_ACCEPT, NEWTON_MU0, STEP_WAIVER
 from . import topology
 from .escape import line_search, lowest_vertex_mode
 from .state import Step
@@ -90,7 +90,9 @@ def newton(state, ctx) -> Outcome:
             ctx.forced_t1 = turning
             return Outcome("topology", state, ev)
         metric = max(maxf, smax)
-        met = maxf <= ctx.ftol and smax <= ctx.stol and last_step <= step_tol
+        met = maxf <= ctx.ftol and smax <= ctx.stol and (
+            last_step <= step_tol
+            or (maxf <= STEP_WAIVER * ctx.ftol and smax <= STEP_WAIVER * ctx.stol))
         polishing = False
         if met:
             if (polish_left > 0 and metric > 1e-15
