@@ -19,8 +19,12 @@ max force is below ``FIRE_HANDOVER`` × the model's force scale.
 * Safety: a step never moves a vertex by more than 5 % of the mean edge length nor by more
   than a quarter of its shortest edge (a short edge then shrinks through the T1 threshold
   instead of turning over); a step that would invert a cell or turn an edge around is not
-  taken (T1s due are done first, else the time step is halved and the velocities zeroed); an
-  edge that falls below the T1 threshold triggers the topology check at once.
+  taken (T1s due are done first, else the time step is halved and the velocities zeroed).
+* Topology checks: every ``check_interval`` steps, after a refused step, and at once when an
+  edge falls below a quarter of the T1 threshold (:data:`~polymech.relaxation.topology.URGENT`;
+  with the per-step cap above an edge needs at least two steps for that). Checking whenever
+  one more edge crossed the threshold rebuilt the topology at 268 of 299 checks on a
+  10⁴-cell Voronoi start (a third of the phase).
 """
 
 from __future__ import annotations
@@ -112,7 +116,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     v = np.zeros((state.nv, 2))  # velocities in scaled coordinates
     ev = ctx.evaluate(state, 1, mixed=False)
     thr = topology.t1_threshold(state.mesh, opts)
-    quiet, n_bad, n_short = 0, 0, 0
+    quiet, n_bad = 0, 0
     f_hand = FIRE_HANDOVER * ctx.force_scale
     out = None
     for it in range(budget):
@@ -161,7 +165,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         bad = bool(((d_old * d_new).sum(axis=1) <= 0).any()
                    or (state.mesh.cell_areas(Yn) <= 0).any())
         L_new = np.hypot(d_new[:, 0], d_new[:, 1])
-        short = int((L_new < thr).sum())
+        urgent = bool(L_new.min() < topology.URGENT * thr)
         if not bad and L_new.min() < VANISHING * ctx.L_ref and not (
                 changes_on and topology.pending(state.moved(
                     state.mesh.with_geometry(state.mesh.vertices + du)), opts)):
@@ -170,7 +174,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             state = state.moved(state.mesh.with_geometry(state.mesh.vertices + du))
             out = Outcome("vanishing", state, ctx.evaluate(state, 1))
             break
-        due = (it + 1) % opts.check_interval == 0 or bad or short > n_short
+        due = (it + 1) % opts.check_interval == 0 or bad or urgent
         if not bad:
             state = state.moved(state.mesh.with_geometry(state.mesh.vertices + du))
             quiet += 1
@@ -187,8 +191,6 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
                         v[[x for r in ctx.tlog.t1[n1:] for x in r["edge"]]] = 0.0
                     coll = ctx.collapsed(state)
             thr = topology.t1_threshold(state.mesh, opts)
-            d = state.mesh.edge_lengths()
-            n_short = int((d < thr).sum())
             if len(coll):
                 out = Outcome("collapsed", state, ctx.evaluate(state, 1), coll)
                 break
