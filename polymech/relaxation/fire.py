@@ -45,6 +45,7 @@ LOCAL_MOVE = 0.25  # × the vertex's shortest edge per step
 BOX_EVERY = 100  # steps between affine box steps (more often drives small cells to collapse)
 BOX_MAX_STRAIN = 0.02
 MAX_BAD = 50  # consecutive refused steps before the phase gives up ("stuck")
+QUIET_RATE = 1e-4  # topology changes per cell in one check that still count as settled
 VANISHING = 1e-4  # × mean edge: an edge this short that no T1 can take ends the phase
 
 
@@ -181,10 +182,16 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         if due:
             coll = ctx.collapsed(state)
             if changes_on and topology.pending(state, opts):
-                nv_old, n1 = state.nv, ctx.tlog.n_t1
+                nv_old, n1, n2 = state.nv, ctx.tlog.n_t1, ctx.tlog.n_t2
                 new = topology.apply(state, opts, ctx.tlog, ctx.timings)
                 if new is not None:
-                    state, quiet, bad = new, 0, False  # the topology change was the way out
+                    # settled = a change rate below QUIET_RATE per cell (not "no change at all":
+                    # at 10^5 cells some edge somewhere swaps every few steps, and FIRE never
+                    # handed over); Newton takes the remaining swaps in deferred batches
+                    n_changes = ctx.tlog.n_t1 - n1 + ctx.tlog.n_t2 - n2
+                    if n_changes > QUIET_RATE * state.mesh.n_cells:
+                        quiet = 0
+                    state, bad = new, False  # the topology change was the way out
                     if state.nv != nv_old:  # a T2 renumbered the vertices
                         v = np.zeros((state.nv, 2))
                     else:  # T1 keeps vertex ids; the swapped pairs start at rest
