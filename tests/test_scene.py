@@ -256,3 +256,25 @@ def test_scene_with_a_mesh_file_and_cell_data(tmp_path):
     assert pr.result.status == "ok"
     np.testing.assert_allclose(pr.result.model.cell_parameters()["K"][:5],
                                mesh.cell_data["K"][:5])
+
+
+def test_aggregate_over_seeds_with_one_component(tmp_path):
+    """Mean ± SE over seeds when only G is asked for (the other moduli are NaN in every row and
+    must not split the groups): the README's sweep example."""
+    text = BASE.replace("[output]", """[compute]
+moduli = ["relaxed"]
+components = ["G"]
+[sweep]
+p0 = [3.3, 3.6]
+seed = [1, 2]
+[output]
+aggregate = "seed"
+plot = true""")
+    res = run_scene(load_scene(write(tmp_path, text)), workers=1, quiet=True)
+    assert res["computed"] == 4
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "out.by_seed.csv")))
+    assert [r["p0"] for r in rows] == ["3.3", "3.6"]
+    assert all(r["n"] == "2" for r in rows) and all(np.isfinite(float(r["G_se"])) for r in rows)
+    assert set(rows[0]) == {"p0", "n", "n_flagged", "G", "G_se"}
+    assert (tmp_path / "out.png").exists()

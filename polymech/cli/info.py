@@ -114,7 +114,7 @@ def _print_result(s):
     print(f"{'':10}{'G':>14}{'K':>14}{'Y':>14}{'nu':>14}{'G_xy':>14}")
     for name in ("affine", "relaxed"):
         m = s[name]
-        print(f"{name:10}" + "".join(f"{fmt(m[k], '14.8g', 'undefined'):>14}"
+        print(f"{name:10}" + "".join(f" {fmt(m[k], '13.7g', 'undefined'):>13}"
                                      for k in ("G", "K", "Y", "nu", "G_xy")))
     print(f"fields    {', '.join(s['fields']) or 'none'}"
           + ("   (input mesh stored)" if s["input_mesh"] else ""))

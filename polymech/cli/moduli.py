@@ -95,7 +95,7 @@ def run(args, argv):
         print_moduli(res)
         if bulk is not None:
             m = bulk.moduli
-            print(f"{'bulk':10}" + "".join(f"{fmt(v, '14.8g', 'undefined'):>14}"
+            print(f"{'bulk':10}" + "".join(f" {fmt(v, '13.7g', 'undefined'):>13}"
                                            for v in (m.G, m.K, m.Y, m.nu, m.G_xy))
                   + f"   ({len(bulk.cells)} cells >= {bulk.rows} rows in)")
     if not res.ok:
@@ -121,7 +121,7 @@ def print_moduli(res, out=None):
     print(f"{'':10}{'G':>14}{'K':>14}{'Y':>14}{'nu':>14}{'G_xy':>14}", file=out)
     for name in ("affine", "relaxed"):
         m = getattr(res, name)
-        print(f"{name:10}" + "".join(f"{fmt(v, '14.8g', 'undefined'):>14}"
+        print(f"{name:10}" + "".join(f" {fmt(v, '13.7g', 'undefined'):>13}"
                                      for v in (m.G, m.K, m.Y, m.nu, m.G_xy)), file=out)
     if res.check is not None:
         print(f"check     {res.check['method']}: largest relative disagreement "

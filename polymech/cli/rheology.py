@@ -129,7 +129,7 @@ def print_rheology(res, out=None):
     print(f"{'':10}{'G':>14}{'K':>14}{'Y':>14}{'nu':>14}{'G_xy':>14}", file=out)
     for name in ("affine", "relaxed"):
         m = getattr(res, name)
-        print(f"{name:10}" + "".join(f"{fmt(v, '14.8g', 'undefined'):>14}"
+        print(f"{name:10}" + "".join(f" {fmt(v, '13.7g', 'undefined'):>13}"
                                      for v in (m.G, m.K, m.Y, m.nu, m.G_xy)), file=out)
     print(f"{'omega':>12}{'Gp':>13}{'Gpp':>13}{'Kp':>13}{'Kpp':>13}{'G_xy_p':>13}"
           f"{'G_xy_pp':>13}", file=out)

@@ -224,7 +224,8 @@ def state_model(result, model=None):
     if own is not None and _belongs(own, result.mesh):
         log.warning("the model given is not the model of the result's state (its topology "
                     "differs: T1/T2 transitions renumbered edges or cells); writing "
-                    "result.model, which is")
+                    "result.model, the model of the relaxed state, instead (pass the result "
+                    "alone: write_results(path, result))")
         return own
     raise ParameterError("the model does not belong to the result's state (its topology "
                          "differs) and the result has no model of its own to write")

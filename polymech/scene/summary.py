@@ -18,12 +18,12 @@ MODULI_KEYS = ("G", "K", "Y", "nu", "G_xy")
 log = logging.getLogger(__name__)
 
 
-def aggregate(rows, axis, keys):
+def aggregate(rows, axis, keys, axes):
     """Mean and standard error of ``keys`` over ``axis`` for every combination of the other
-    axes, over the points with status ok: list of dicts (``n`` = points averaged)."""
-    axes = [k for k in rows[0] if k not in ("index", "status") and k not in keys
-            and k not in ("energy", "max_force", "n_t1", "n_t2", "seconds")
-            and not k.endswith("_aff") and k != axis]
+    swept ``axes``, over the points with status ok: list of dicts (``n`` = points averaged).
+    (The groups are the swept axes' values only: a modulus not asked for is NaN in every row,
+    and NaN never equals NaN.)"""
+    axes = [a for a in axes if a != axis]
     groups = {}
     for r in rows:
         groups.setdefault(tuple(r[a] for a in axes), []).append(r)
@@ -71,7 +71,7 @@ def summarize(scene, path):
     out = {"csv": write_csv(rows, csv_path)}
     keys = [k for k in MODULI_KEYS if k in scene.compute["components"]] or list(MODULI_KEYS)
     if scene.output["aggregate"]:
-        agg = aggregate(rows, scene.output["aggregate"], keys)
+        agg = aggregate(rows, scene.output["aggregate"], keys, scene.axes)
         out["aggregate_csv"] = write_csv(agg, stem + f".by_{scene.output['aggregate']}.csv")
         out["table"] = format_table(agg, keys)
     plot = scene.output["plot"]
@@ -94,7 +94,7 @@ def plot_sweep(scene, rows, png, keys):
         return None
     agg_axis = scene.output["aggregate"]
     axes = [a for a in scene.axes if a != agg_axis]
-    data = aggregate(rows, agg_axis, keys) if agg_axis else [dict(r) for r in rows]
+    data = aggregate(rows, agg_axis, keys, scene.axes) if agg_axis else [dict(r) for r in rows]
     if not axes:
         return None
     x = axes[0]
