@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import MeshError
 from ..mesh import PolygonMesh
+from ..mesh.validate import side_crossings
 
 #: direction codes of a half-crack: east, north, west, south (counter-clockwise order)
 _DI = np.array([0, -1, 0, 1])
@@ -362,27 +363,9 @@ def _bad_polygons(mesh, pixel_area):
     ratio = a / np.maximum(pixel_area, 1e-300)
     poor = (ratio < AREA_RATIO[0]) | (ratio > AREA_RATIO[1])
     bad = a <= 0
-    y = mesh.corner_positions()
-    for b in mesh.topology.buckets:
-        k = b.k
-        if k < 4:
-            continue
-        Y = y[b.pos]
-        Y = Y - Y.mean(axis=1, keepdims=True)
-        P, Q = Y, np.roll(Y, -1, axis=1)
-        i, j = np.triu_indices(k, 2)
-        keep = ~((i == 0) & (j == k - 1))
-        i, j = i[keep], j[keep]
-        p1, p2, q1, q2 = P[:, i], Q[:, i], P[:, j], Q[:, j]
-        cross = ((_orient(p1, p2, q1) * _orient(p1, p2, q2) < 0)
-                 & (_orient(q1, q2, p1) * _orient(q1, q2, p2) < 0))
+    for b, cross, _, _ in side_crossings(mesh, mesh.corner_positions()):
         bad[b.cells[cross.any(axis=1)]] = True
     return np.flatnonzero(bad), np.flatnonzero(poor & ~bad)
-
-
-def _orient(a, b, c):
-    return np.sign((b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1])
-                   - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0]))
 
 
 def _contract(g, nj_corner, short):

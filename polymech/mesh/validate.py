@@ -203,11 +203,10 @@ def check_simple(mesh):
     _check_self_intersection(mesh, mesh.corner_positions())
 
 
-def self_intersections(mesh, y):
-    """(cell, side i, side j) of the first crossing of non-adjacent sides per bucket, for the
-    corner positions ``y`` (nnz, 2) of ``mesh``'s cells: a list, empty when every cell is a
-    simple polygon (vectorized per bucket)."""
-    out = []
+def side_crossings(mesh, y):
+    """Per side-count bucket of ``mesh`` with k ≥ 4: ``(bucket, cross, i, j)`` where ``cross``
+    (C_k, n_pairs) bool marks the non-adjacent side pairs (i, j) of each cell that cross, for
+    the corner positions ``y`` (nnz, 2) (vectorized per bucket)."""
     for b in mesh.topology.buckets:
         k = b.k
         if k < 4:
@@ -221,6 +220,15 @@ def self_intersections(mesh, y):
         p1, p2, q1, q2 = P[:, i], Q[:, i], P[:, j], Q[:, j]
         cross = ((_orient(p1, p2, q1) * _orient(p1, p2, q2) < 0)
                  & (_orient(q1, q2, p1) * _orient(q1, q2, p2) < 0))
+        yield b, cross, i, j
+
+
+def self_intersections(mesh, y):
+    """(cell, side i, side j) of the first crossing of non-adjacent sides per bucket, for the
+    corner positions ``y`` (nnz, 2) of ``mesh``'s cells: a list, empty when every cell is a
+    simple polygon."""
+    out = []
+    for b, cross, i, j in side_crossings(mesh, y):
         if cross.any():
             c, s = np.argwhere(cross)[0]
             out.append((int(b.cells[c]), int(i[s]), int(j[s])))

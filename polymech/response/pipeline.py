@@ -107,15 +107,8 @@ def compute_moduli(model, mesh, *, relax=True, box=None, solver="auto", zero_tol
                            reuse=None if rres is None else rres.linear)
     else:
         res = finite_strain_moduli(model, state, eps=eps, scheme=scheme, solver=solver)
-    res.relax = rres
     res.model = model
-    if rres is not None:
-        res.n_t1, res.n_t2, res.t2_cells = rres.n_t1, rres.n_t2, rres.t2_cells
-        res.timings = {"relax": rres.timings.get("total", 0.0), **res.timings}
-        if rres.status != Status.OK:
-            res.status, res.message = rres.status, rres.message
-        elif rres.message and res.status == Status.OK:
-            res.message = rres.message
+    attach_relaxation(res, rres)
     if (check == "auto" and res.method == "schur" and res.status == Status.OK
             and res.mesh.periodic):
         # a floppy state (zero modes beyond the translations) may respond one-sidedly — a kink
@@ -131,3 +124,18 @@ def compute_moduli(model, mesh, *, relax=True, box=None, solver="auto", zero_tol
         apply_check(res, cross_check(model, res))
     res.timings["total"] = time.perf_counter() - t0
     return res
+
+
+def attach_relaxation(res, rres):
+    """Record the relaxation ``rres`` (a RelaxResult, or None) in the moduli result ``res``:
+    its T1/T2 counts, its time, and its status and message when it was flagged (or its note
+    when the moduli are ok)."""
+    res.relax = rres
+    if rres is None:
+        return
+    res.n_t1, res.n_t2, res.t2_cells = rres.n_t1, rres.n_t2, rres.t2_cells
+    res.timings = {"relax": rres.timings.get("total", 0.0), **res.timings}
+    if rres.status != Status.OK:
+        res.status, res.message = rres.status, rres.message
+    elif rres.message and res.status == Status.OK:
+        res.message = rres.message

@@ -147,6 +147,7 @@ def run_point(scene, index, values, start=None) -> PointResult:
 def _run_point(scene, index, values, start=None):
     from ..relaxation import RelaxOptions, relax
     from ..response import compute_moduli
+    from ..response.pipeline import attach_relaxation
     from ..response.schur import schur_moduli
     from ..response.types import Moduli, ModuliResult
     from ..status import Status
@@ -213,13 +214,7 @@ def _run_point(scene, index, values, start=None):
         if rres is not None and rres.status == Status.COLLAPSED:
             res.affine = nan
     if rres is not None:
-        res.relax = rres
-        res.n_t1, res.n_t2, res.t2_cells = rres.n_t1, rres.n_t2, rres.t2_cells
-        res.timings = {"relax": rres.timings.get("total", 0.0), **res.timings}
-        if rres.status != Status.OK:
-            res.status, res.message = rres.status, rres.message
-        elif rres.message and res.status == Status.OK:
-            res.message = rres.message
+        attach_relaxation(res, rres)
     return _finish(scene, index, values, res, skipped, model, t0)
 
 
