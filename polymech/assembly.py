@@ -196,11 +196,11 @@ class Assembler:
 
     def _chunk_slots(self, s, lo, hi):
         """Data slots of the local Hessian entries of rows lo:hi of ``s``, flattened in the
-        (n, m, 2, m, 2) order of the local blocks (int64)."""
-        base = s.pairs[lo:hi][:, :, None, :, None].astype(np.int64)
-        d2 = self._deg2[s.verts[lo:hi]][:, :, None, None, None]
-        alpha = np.arange(2)[:, None, None]
-        beta = np.arange(2)
+        element-last (m, 2, m, 2, n) order of :meth:`Local.assemble` (int64)."""
+        base = np.moveaxis(s.pairs[lo:hi], 0, -1)[:, None, :, None, :].astype(np.int64)
+        d2 = self._deg2[s.verts[lo:hi]].T[:, None, None, None, :]
+        alpha = np.arange(2)[:, None, None, None]
+        beta = np.arange(2)[:, None]
         return (base + alpha * d2 + beta).ravel()
 
     def _groups(self):
@@ -235,6 +235,15 @@ class Assembler:
             if total <= SLOT_CACHE_LIMIT:
                 self._cache[key] = out
         return out
+
+    def _buffer(self, size):
+        """A scratch array of ``size`` float64 kept between evaluations (a fresh one each
+        time would be page-faulted in again: ~20 % of a Hessian evaluation)."""
+        b = self._cache.get("buffer")
+        if b is None or b.size < size:
+            b = np.empty(size)
+            self._cache["buffer"] = b
+        return b[:size]
 
     @property
     def nnz(self) -> int:
@@ -322,13 +331,13 @@ class Assembler:
             for lo, hi in s.chunks():
                 Y = corners[s.pos[lo:hi]]
                 nb = hi - lo
-                h = self._local(s, Y, s.ids[lo:hi], 2).hessian.reshape(nb, 2 * m, 2 * m)
+                h = self._local(s, Y, s.ids[lo:hi], 2).assemble()  # (2m, 2m, nb)
                 diag += np.bincount(self._dofs(si, s, lo, hi),
-                                    np.diagonal(h, axis1=1, axis2=2).ravel(),
+                                    np.diagonal(h, axis1=0, axis2=1).ravel(),
                                     minlength=self.n_dof)
                 if mixed:
                     dX = strain_displacements(centred(Y)).reshape(nb, 2 * m, 3)
-                    d2E += np.einsum("nia,nij,njb->ab", dX, h, dX)
+                    d2E += np.einsum("nia,ijn,njb->ab", dX, h, dX, optimize=True)
         return diag, d2E
 
     def evaluate(self, corners, order=2, mixed=True, reference=None) -> Evaluation:
@@ -350,13 +359,13 @@ class Assembler:
         n = self.n_dof
         energy = 0.0
         grad = np.zeros(n)
-        data = np.zeros(self._pattern[2]) if order >= 2 else None
+        data = None  # the first group's bincount is the data array
         xi = np.zeros((n, 3)) if (mixed and order >= 2) else None
         dE = np.zeros(3) if mixed else None
         d2E = np.zeros((3, 3)) if (mixed and order >= 2) else None
         for gi, group in enumerate(self._groups()):
             size, members = group
-            buf = np.empty(size) if order >= 2 else None
+            buf = self._buffer(size) if order >= 2 else None
             for si, lo, hi, off in members:
                 s = self.sets[si]
                 m = s.m
@@ -365,24 +374,29 @@ class Assembler:
                 energy += float(loc.energy.sum())
                 dofs = self._dofs(si, s, lo, hi)
                 grad += np.bincount(dofs, loc.gradient.ravel(), minlength=n)
-                if order >= 2:
-                    h = loc.hessian
-                    buf[off:off + h.size] = h.ravel()
+                if order >= 2:  # element-last (2m, 2m, nb), in place in the group buffer
+                    h = loc.assemble(out=buf[off:off + (hi - lo) * (2 * m) ** 2])
                 if mixed:
                     X = Y if reference is None else reference[s.pos[lo:hi]]
                     nb = hi - lo
                     dX = strain_displacements(centred(X)).reshape(nb, 2 * m, 3)
                     dE += loc.gradient.reshape(-1) @ dX.reshape(-1, 3)
                     if order >= 2:
-                        xl = np.matmul(h.reshape(nb, 2 * m, 2 * m), dX)
+                        xl = np.matmul(np.ascontiguousarray(np.moveaxis(h, -1, 0)), dX)
                         d2E += dX.reshape(-1, 3).T @ xl.reshape(-1, 3)
                         for k in range(3):
                             xi[:, k] += np.bincount(dofs, xl[..., k].ravel(), minlength=n)
             if order >= 2:
-                data += np.bincount(self._group_slots(gi, group), buf, minlength=len(data))
+                part = np.bincount(self._group_slots(gi, group), buf, minlength=self._pattern[2])
+                if data is None:
+                    data = part
+                else:
+                    data += part
         hess = None
         if order >= 2:
             indptr, cols, nnz = self._pattern
+            if data is None:
+                data = np.zeros(nnz)
             hess = sp.csr_matrix((data, cols, indptr), shape=(n, n))
             hess.has_sorted_indices = True
         if d2E is not None:

@@ -30,8 +30,15 @@ class Local:
     * constant templates c J (:meth:`add_template`; e.g. the area's ∂²A),
     * dense blocks (:meth:`add_dense`) for anything else.
 
-    :attr:`hessian` assembles them once: all factors in one batched matrix product
-    W diag(c) Wᵀ, then the templates and dense parts.
+    The Hessian is built element-last, as an array (2m, 2m, n) (:meth:`assemble`), so that
+    every operation is one long vector operation over the n elements (element-first blocks
+    of 2 × 2 entries would leave numpy with inner loops of length 2). Side factors and
+    templates that only couple a corner with itself and its two neighbours (the area's ∂²A)
+    are kept as a *band*: diagonal blocks D (m, 2, 2, n) and the blocks U (m, 2, 2, n) of
+    each corner i with corner i+1 (the block (i+1, i) is Uᵀ), at O(m) cost per element.
+    The rank-one factors are written as Σ_r (s_r a_r) a_rᵀ with a_r = √|c_r| ∇q_r and
+    s_r = sign c_r: every product is ±(a_ri a_rj), so the sum is exactly symmetric, and so
+    are the band and the templates.
 
     Parameters
     ----------
@@ -43,54 +50,138 @@ class Local:
         self.n, self.m, self.order = n, m, order
         self.energy = np.zeros(n)
         self.gradient = np.zeros((n, m, 2)) if order >= 1 else None
-        self._cols, self._coefs, self._templates, self._dense = [], [], [], None
-        self._hessian = None
+        self._vecs, self._coefs, self._templates, self._dense = [], [], [], None
+        self._D = self._U = None
+        self._soa = None
 
     def add_rank1(self, coef, vec):
         """Hessian += coef · vec vecᵀ; ``coef`` (n,), ``vec`` (n, m, 2)."""
-        self._cols.append(vec.reshape(self.n, 2 * self.m, 1))
-        self._coefs.append(np.asarray(coef, dtype=float).reshape(self.n, 1))
+        self._vecs.append(vec.reshape(self.n, 2 * self.m).T)
+        self._coefs.append(np.broadcast_to(np.asarray(coef, dtype=float), (self.n,)))
+
+    def _band(self):
+        if self._D is None:
+            self._D = np.zeros((self.m, 2, 2, self.n))
+            self._U = np.zeros((self.m, 2, 2, self.n))
+        return self._D, self._U
 
     def add_sides(self, coef, normal):
         """Hessian += Σ_i coef_i w_i w_iᵀ, w_i = normal_i at corner i+1 and −normal_i at
         corner i (cyclic); ``coef`` (n, m), ``normal`` (n, m, 2)."""
         n, m = self.n, self.m
-        W = np.zeros((n, m, 2, m))  # W[:, c, a, i]: side i's vector at corner c
-        s = W.strides
-        st = (s[0], s[1] + s[3], s[2])
-        as_strided(W, shape=(n, m, 2), strides=st)[...] = -normal  # corner i
-        as_strided(W[:, 1:], shape=(n, m - 1, 2), strides=st)[...] = normal[:, :-1]  # i+1
-        W[:, 0, :, m - 1] = normal[:, m - 1]  # the last side ends at corner 0
-        self._cols.append(W.reshape(n, 2 * m, m))
-        self._coefs.append(np.asarray(coef, dtype=float).reshape(n, m))
+        coef = np.broadcast_to(np.asarray(coef, dtype=float), (n, m))
+        if m < 3:  # corners i and i+1 are not distinct neighbours: one rank-one factor a side
+            for i in range(m):
+                w = np.zeros((n, m, 2))
+                w[:, i] = -normal[:, i]
+                w[:, (i + 1) % m] += normal[:, i]
+                self.add_rank1(coef[:, i], w)
+            return
+        nu = np.ascontiguousarray(np.moveaxis(normal, 0, -1))  # (m, 2, n)
+        c = np.ascontiguousarray(coef.T)  # (m, n)
+        # c (ν νᵀ): the outer product first, so that the block is exactly symmetric
+        nn = np.empty((m, 2, 2, n))
+        np.multiply(nu[:, :, None], nu[:, None, :], out=nn)
+        nn *= c[:, None, None]
+        D, U = self._band()
+        D += nn  # side i at its first corner i ...
+        D[1:] += nn[:-1]  # ... and at its second corner i+1
+        D[0] += nn[m - 1]
+        U -= nn  # block (i, i+1): −c ν νᵀ
 
     def add_template(self, coef, J):
         """Hessian += coef · J; ``coef`` (n,), ``J`` (2m, 2m) the same for every element."""
-        self._templates.append((coef, J))
+        coef = np.broadcast_to(np.asarray(coef, dtype=float), (self.n,))
+        band = _template_band(J, self.m)
+        if band is None:
+            self._templates.append((coef, np.asarray(J, dtype=float)))
+            return
+        Dj, Uj = band
+        D, U = self._band()
+        if Dj is not None:
+            D += Dj[..., None] * coef
+        U += Uj[..., None] * coef
 
     def add_dense(self, h):
         """Hessian += h, (n, m, 2, m, 2)."""
         self._dense = h if self._dense is None else self._dense + h
 
+    def assemble(self, out=None) -> np.ndarray:
+        """The summed local Hessians element-last, (2m, 2m, n): ``[2i + a, 2j + b, c]`` =
+        ∂²E_c/∂r_i^a ∂r_j^b; written into ``out`` (a flat float64 array of 4m²n entries)
+        when given."""
+        n, m = self.n, self.m
+        shape = (2 * m, 2 * m, n)
+        if self._soa is not None:
+            if out is None:
+                return self._soa
+            h = out.reshape(shape)
+            h[...] = self._soa
+            return h
+        h = np.empty(shape) if out is None else out.reshape(shape)
+        if self._vecs:
+            a = [v * np.sqrt(np.abs(c)) for v, c in zip(self._vecs, self._coefs)]  # (2m, n)
+            sa = [x * np.sign(c) for x, c in zip(a, self._coefs)]
+            tmp = np.empty((2 * m, n)) if len(a) > 1 else None
+            for i in range(2 * m):  # row by row: the operands stay in cache
+                np.multiply(a[0], sa[0][i], out=h[i])
+                for r in range(1, len(a)):
+                    np.multiply(a[r], sa[r][i], out=tmp)
+                    h[i] += tmp
+        else:
+            h[...] = 0.0
+        for coef, J in self._templates:
+            h += J[:, :, None] * coef
+        h5 = h.reshape(m, 2, m, 2, n)
+        if self._D is not None:
+            s = h5.strides
+            st = (s[0] + s[2], s[1], s[3], s[4])
+            as_strided(h5, shape=(m, 2, 2, n), strides=st)[...] += self._D
+            U, Ut = self._U, np.swapaxes(self._U, 1, 2)
+            as_strided(h5[:-1, :, 1:], shape=(m - 1, 2, 2, n), strides=st)[...] += U[:-1]
+            as_strided(h5[1:, :, :-1], shape=(m - 1, 2, 2, n), strides=st)[...] += Ut[:-1]
+            h5[m - 1, :, 0] += U[m - 1]
+            h5[0, :, m - 1] += Ut[m - 1]
+        if self._dense is not None:
+            h5 += np.moveaxis(self._dense, 0, -1)
+        self._soa = h
+        return h
+
     @property
     def hessian(self) -> np.ndarray:
-        """The summed local Hessians, (n, m, 2, m, 2)."""
-        if self._hessian is None:
-            n, m = self.n, self.m
-            if self._cols:
-                c = np.concatenate(self._coefs, axis=1)[:, None, :]  # (n, 1, r)
-                a = np.concatenate(self._cols, axis=2) * np.sqrt(np.abs(c))  # (n, 2m, r)
-                # (a·sign c) aᵀ: every product is ±(a_ir a_jr), so h is exactly symmetric
-                h = np.matmul(a * np.sign(c), np.swapaxes(a, 1, 2))
-            else:
-                h = np.zeros((n, 2 * m, 2 * m))
-            for coef, J in self._templates:
-                h += coef[:, None, None] * J
-            h = h.reshape(n, m, 2, m, 2)
-            if self._dense is not None:
-                h += self._dense
-            self._hessian = h
-        return self._hessian
+        """The summed local Hessians element-first, (n, m, 2, m, 2) (a view of
+        :meth:`assemble`)."""
+        m = self.m
+        return np.moveaxis(self.assemble().reshape(m, 2, m, 2, self.n), -1, 0)
+
+
+_BANDS: dict = {}
+
+
+def _template_band(J, m):
+    """(D (m, 2, 2) or None when zero, U (m, 2, 2)) of a constant template J (2m, 2m) that
+    only couples each corner with itself and its neighbours (and is symmetric), else None
+    (cached per template array)."""
+    hit = _BANDS.get(id(J))
+    if hit is not None and hit[0] is J:
+        return hit[1]
+    band = None
+    Jf = np.asarray(J, dtype=float)
+    if m >= 3 and Jf.shape == (2 * m, 2 * m) and np.array_equal(Jf, Jf.T):
+        Jb = Jf.reshape(m, 2, m, 2)
+        i = np.arange(m)
+        D = Jb[i, :, i, :]
+        U = Jb[i, :, (i + 1) % m, :]
+        rest = Jb.copy()
+        rest[i, :, i, :] = 0.0
+        rest[i, :, (i + 1) % m, :] = 0.0
+        rest[(i + 1) % m, :, i, :] = 0.0
+        if not rest.any():
+            band = (D.copy() if D.any() else None, U.copy())
+    if len(_BANDS) > 256:
+        _BANDS.clear()
+    _BANDS[id(J)] = (J, band)
+    return band
 
 
 class EnergyTerm:
