@@ -48,16 +48,23 @@ def one(n, solver, repeat):
         asm.evaluate(Y, order=2, mixed=False)
         t2.append(time.perf_counter() - t)
     out["energy_gradient"], out["hessian"] = statistics.median(t1), statistics.median(t2)
+    out["peak_before_relax_MiB"] = _peak()
     t = time.perf_counter()
     rr = pm.relax(model, mesh, solver=solver)
     out["relax"] = time.perf_counter() - t
+    out["peak_relax_MiB"] = _peak()
     out["relax_status"] = str(rr.status)
     out["newton_iter"] = rr.n_iter
     t = time.perf_counter()
     res = pm.schur_moduli(rr.model, rr.mesh, solver=solver, reuse=rr.linear)
     out["moduli"] = time.perf_counter() - t
     out["G"], out["K"] = res.relaxed.G, res.relaxed.K
-    ev = rr.model.evaluate(rr.mesh, order=2, mixed=False)
+    out["pipeline_peak_MiB"] = _peak()  # generate + relax + moduli: the user's job
+    state, final_model = rr.mesh, rr.model
+    if rr.linear is not None:
+        rr.linear.factorizer.close()
+    del rr, res, asm, model
+    ev = final_model.evaluate(state, order=2, mixed=False)
     H = linalg.constrain(ev.hessian, [0, 1], linalg.diag_scale(ev.hessian))
     out["dofs"], out["nnz"] = H.shape[0], H.nnz
     fz = linalg.Factorizer(solver)
@@ -65,8 +72,13 @@ def one(n, solver, repeat):
     fz.factorize(linalg.add_diagonal(H, 1e-8 * linalg.diag_scale(H)))
     out["factorization"] = time.perf_counter() - t
     fz.close()
-    out["peak_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out["peak_MiB"] = _peak()
     return out
+
+
+def _peak():
+    """Max RSS of this process so far, MiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def alpha(rows, key):
@@ -101,16 +113,19 @@ def main(argv=None):
             print(f"  done {rows[-1]['cells']} cells, {s}", file=sys.stderr, flush=True)
     cols = ["cells", "solver", "dofs", "generate", "assembly_first", "energy_gradient",
             "hessian", "relax", "newton_iter", "relax_status", "factorization", "moduli",
-            "peak_MiB"]
+            "peak_relax_MiB", "pipeline_peak_MiB", "peak_MiB"]
     fmt = {"generate": "{:.2f}", "assembly_first": "{:.2f}", "energy_gradient": "{:.4f}",
            "hessian": "{:.4f}", "relax": "{:.2f}", "factorization": "{:.3f}",
-           "moduli": "{:.3f}", "peak_MiB": "{:.0f}"}
+           "moduli": "{:.3f}", "peak_MiB": "{:.0f}", "peak_relax_MiB": "{:.0f}",
+           "pipeline_peak_MiB": "{:.0f}"}
     lines = [" | ".join(f"{c:>15}" for c in cols)]
     lines.append("-" * len(lines[0]))
     for r in rows:
         lines.append(" | ".join(f"{fmt.get(c, '{}').format(r[c]):>15}" for c in cols))
-    lines.append("times in seconds (energy_gradient, hessian: medians of --repeat); "
-                 "peak_MiB = max RSS of the process")
+    lines.append("times in seconds (energy_gradient, hessian: medians of --repeat); max RSS "
+                 "of the process: peak_relax_MiB after the relaxation, pipeline_peak_MiB after "
+                 "the moduli (generate + relax + moduli: the job), peak_MiB after the "
+                 "benchmark's extra bare factorization")
     for s in solvers:
         rs = [r for r in rows if r["solver"] == s]
         if len(rs) > 1:

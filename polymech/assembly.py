@@ -18,9 +18,12 @@ and :math:`\mathbf X_k` the current unwrapped corner, so with the local derivati
 (F is linear in e, so there is no ∂²y/∂e² term.) Every element is translation invariant, so
 :math:`\mathbf X` is centred per element before use.
 
-The sparsity pattern is computed once per topology: every local entry knows its slot in the CSR
-data array (cached with the DOF map per block), and each evaluation refills ``data`` with one
-``bincount`` per block. The local derivatives come from the terms through a
+The sparsity pattern is computed once per topology: every local entry of the upper triangle
+of an element's block (the packed layout of :class:`~polymech.energy.base.Local`) knows its
+slot in the upper triangle of the CSR data array (cached with the DOF map per block), each
+evaluation refills it with one ``bincount`` per group of blocks, and one gather through the
+mirror map (every entry below the diagonal reads the slot of its transpose) fills the rest —
+the matrix is exactly symmetric by construction. The local derivatives come from the terms through a
 :class:`~polymech.energy.base.Local` accumulator over a :class:`~polymech.geometry.Block`
 (geometry shared by the terms). Blocks are processed in chunks so memory stays bounded on
 large meshes.
@@ -34,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .box import strain_displacements
-from .energy.base import Local
+from .energy.base import Local, packed_layout
 from .errors import ParameterError
 from .geometry import Block, centred
 
@@ -192,16 +195,45 @@ class Assembler:
             off = base_pair + alpha * 2 * deg[a]
             cols[off] = c0
             cols[off + 1] = c0 + 1
+        # the local blocks are scattered into the upper triangle only (row ≤ column); every
+        # entry takes its value from its mirror image: itself above the diagonal, the slot of
+        # (column, row) below it (the pattern is symmetric)
+        rows = np.repeat(np.arange(2 * V, dtype=np.int64), rows_deg)
+        key = rows * (2 * V) + cols
+        lower = np.flatnonzero(rows > cols)
+        mirror = np.arange(nnz, dtype=dtype)
+        mirror[lower] = np.searchsorted(key, cols[lower].astype(np.int64) * (2 * V)
+                                        + rows[lower]).astype(dtype)
+        del rows, key, lower
+        self._mirror = mirror
         self._pattern = (indptr, cols, nnz)
 
     def _chunk_slots(self, s, lo, hi):
-        """Data slots of the local Hessian entries of rows lo:hi of ``s``, flattened in the
-        element-last (m, 2, m, 2, n) order of :meth:`Local.assemble` (int64)."""
-        base = np.moveaxis(s.pairs[lo:hi], 0, -1)[:, None, :, None, :].astype(np.int64)
-        d2 = self._deg2[s.verts[lo:hi]].T[:, None, None, None, :]
-        alpha = np.arange(2)[:, None, None, None]
-        beta = np.arange(2)[:, None]
-        return (base + alpha * d2 + beta).ravel()
+        """Upper-triangle data slots of the packed local Hessian entries of rows lo:hi of
+        ``s``, in the element-last (P, n) order of :meth:`Local.assemble` (int64): the entry
+        (I, J), I ≤ J, of an element couples DOFs d_I and d_J and goes to the slot of
+        (min, max) — both halves of the sparse matrix come from it by the mirror map."""
+        lay = packed_layout(s.m)
+        i, a = (lay.iu // 2)[:, None], (lay.iu % 2)[:, None]
+        j, b = (lay.ju // 2)[:, None], (lay.ju % 2)[:, None]
+        verts = s.verts[lo:hi].T  # (m, n)
+        pairs = np.moveaxis(s.pairs[lo:hi], 0, -1).astype(np.int64)  # (m, m, n)
+        vi, vj = verts[i[:, 0]], verts[j[:, 0]]  # (P, n)
+        d2 = self._deg2
+        swap = 2 * vi + a > 2 * vj + b
+        return np.where(swap, pairs[j[:, 0], i[:, 0]] + b * d2[vj] + a,
+                        pairs[i[:, 0], j[:, 0]] + a * d2[vi] + b).ravel()
+
+    def _chunk_doubles(self, s, lo, hi):
+        """Flat positions (in :meth:`_chunk_slots` order) of off-diagonal local entries
+        that land on a diagonal DOF pair: a cell visiting one vertex twice (tiny periodic
+        boxes); the mirror map gives each of them once, so they are scattered once more."""
+        lay = packed_layout(s.m)
+        i, a = (lay.iu // 2)[:, None], (lay.iu % 2)[:, None]
+        j, b = (lay.ju // 2)[:, None], (lay.ju % 2)[:, None]
+        verts = s.verts[lo:hi].T
+        same = (verts[i[:, 0]] == verts[j[:, 0]]) & (a == b) & (i != j)
+        return np.flatnonzero(same.ravel())
 
     def _groups(self):
         """Chunks grouped so that each group's local Hessian entries (at most GROUP_ENTRIES)
@@ -211,7 +243,7 @@ class Assembler:
             g, cur, size = [], [], 0
             for si, s in enumerate(self.sets):
                 for lo, hi in s.chunks():
-                    n = (hi - lo) * (2 * s.m) ** 2
+                    n = (hi - lo) * packed_layout(s.m).P
                     if cur and size + n > GROUP_ENTRIES:
                         g.append((size, cur))
                         cur, size = [], 0
@@ -227,10 +259,14 @@ class Assembler:
         out = self._cache.get(key)
         if out is None:
             size, members = group
-            out = np.empty(size, dtype=np.int64)
+            slots = np.empty(size, dtype=np.int64)
+            dbl = []
             for si, lo, hi, off in members:
                 s = self.sets[si]
-                out[off:off + (hi - lo) * (2 * s.m) ** 2] = self._chunk_slots(s, lo, hi)
+                slots[off:off + (hi - lo) * packed_layout(s.m).P] = self._chunk_slots(s, lo, hi)
+                dbl.append(off + self._chunk_doubles(s, lo, hi))
+            dbl = np.concatenate(dbl) if dbl else np.zeros(0, dtype=np.int64)
+            out = (slots, dbl)
             total = sum(gr[0] for gr in self._groups())
             if total <= SLOT_CACHE_LIMIT:
                 self._cache[key] = out
@@ -331,13 +367,19 @@ class Assembler:
             for lo, hi in s.chunks():
                 Y = corners[s.pos[lo:hi]]
                 nb = hi - lo
-                h = self._local(s, Y, s.ids[lo:hi], 2).assemble()  # (2m, 2m, nb)
-                diag += np.bincount(self._dofs(si, s, lo, hi),
-                                    np.diagonal(h, axis1=0, axis2=1).ravel(),
+                loc = self._local(s, Y, s.ids[lo:hi], 2)
+                h = loc.assemble()  # packed (P, nb)
+                lay = packed_layout(m)
+                diag += np.bincount(self._dofs(si, s, lo, hi), h[lay.off].T.ravel(),
                                     minlength=self.n_dof)
+                dbl = self._chunk_doubles(s, lo, hi)
+                if len(dbl):  # a vertex visited twice: its (I, J) entries are diagonal too
+                    q, e = np.divmod(dbl, nb)
+                    dof = 2 * s.verts[lo:hi][e, lay.iu[q] // 2] + lay.iu[q] % 2
+                    diag += np.bincount(dof, 2.0 * h.ravel()[dbl], minlength=self.n_dof)
                 if mixed:
                     dX = strain_displacements(centred(Y)).reshape(nb, 2 * m, 3)
-                    d2E += np.einsum("nia,ijn,njb->ab", dX, h, dX, optimize=True)
+                    d2E += np.einsum("nia,ijn,njb->ab", dX, loc.full(), dX, optimize=True)
         return diag, d2E
 
     def evaluate(self, corners, order=2, mixed=True, reference=None) -> Evaluation:
@@ -374,20 +416,23 @@ class Assembler:
                 energy += float(loc.energy.sum())
                 dofs = self._dofs(si, s, lo, hi)
                 grad += np.bincount(dofs, loc.gradient.ravel(), minlength=n)
-                if order >= 2:  # element-last (2m, 2m, nb), in place in the group buffer
-                    h = loc.assemble(out=buf[off:off + (hi - lo) * (2 * m) ** 2])
+                if order >= 2:  # packed (P, nb), in place in the group buffer
+                    loc.assemble(out=buf[off:off + (hi - lo) * packed_layout(m).P])
                 if mixed:
                     X = Y if reference is None else reference[s.pos[lo:hi]]
                     nb = hi - lo
                     dX = strain_displacements(centred(X)).reshape(nb, 2 * m, 3)
                     dE += loc.gradient.reshape(-1) @ dX.reshape(-1, 3)
                     if order >= 2:
-                        xl = np.matmul(np.ascontiguousarray(np.moveaxis(h, -1, 0)), dX)
+                        xl = np.matmul(np.ascontiguousarray(np.moveaxis(loc.full(), -1, 0)), dX)
                         d2E += dX.reshape(-1, 3).T @ xl.reshape(-1, 3)
                         for k in range(3):
                             xi[:, k] += np.bincount(dofs, xl[..., k].ravel(), minlength=n)
             if order >= 2:
-                part = np.bincount(self._group_slots(gi, group), buf, minlength=self._pattern[2])
+                slots, dbl = self._group_slots(gi, group)
+                part = np.bincount(slots, buf, minlength=self._pattern[2])
+                if len(dbl):
+                    np.add.at(part, slots[dbl], buf[dbl])
                 if data is None:
                     data = part
                 else:
@@ -397,6 +442,7 @@ class Assembler:
             indptr, cols, nnz = self._pattern
             if data is None:
                 data = np.zeros(nnz)
+            data = data[self._mirror]  # the lower triangle from the upper one
             hess = sp.csr_matrix((data, cols, indptr), shape=(n, n))
             hess.has_sorted_indices = True
         if d2E is not None:

@@ -21,6 +21,19 @@ def _rel(a, b):
     return np.abs(a - b).max() / np.abs(b).max()
 
 
+def _fd_hessian(mesh, model):
+    """Central differences of the analytic gradient, (2V, 2V)."""
+    n = 2 * mesh.n_vertices
+    Hfd = np.empty((n, n))
+    for i in range(n):
+        d = np.zeros(n)
+        d[i] = H_FD
+        gp = model.evaluate(_state(mesh, u=d), order=1, mixed=False).gradient.ravel()
+        gm = model.evaluate(_state(mesh, u=-d), order=1, mixed=False).gradient.ravel()
+        Hfd[:, i] = (gp - gm) / (2 * H_FD)
+    return Hfd
+
+
 @pytest.fixture(params=[0, 1])
 def setup(request, disordered):
     model = random_model(disordered, seed=request.param)
@@ -40,17 +53,30 @@ def test_gradient(setup):
 
 def test_hessian_and_symmetry(setup):
     mesh, model, ev = setup
-    n = 2 * mesh.n_vertices
     H = ev.hessian.toarray()
     np.testing.assert_array_equal(H, H.T)
-    Hfd = np.empty((n, n))
-    for i in range(n):
-        d = np.zeros(n)
-        d[i] = H_FD
-        gp = model.evaluate(_state(mesh, u=d), order=1, mixed=False).gradient.ravel()
-        gm = model.evaluate(_state(mesh, u=-d), order=1, mixed=False).gradient.ravel()
-        Hfd[:, i] = (gp - gm) / (2 * H_FD)
+    Hfd = _fd_hessian(mesh, model)
     assert _rel(Hfd, H) < 1e-6
+
+
+@pytest.mark.parametrize("shape", [(2, 1), (2, 2)])
+def test_hessian_where_a_cell_visits_a_vertex_twice(shape):
+    """hexagonal(2, 1): each cell's corners repeat vertices across the periodic box, so
+    off-diagonal entries of a local block land on diagonal DOF pairs (scattered twice from
+    the packed upper triangle); the Hessian, its diagonal (FIRE's masses) and Ξ must still
+    be the finite-difference ones, and H exactly symmetric."""
+    mesh = pm.generate.hexagonal(*shape)
+    rng = np.random.default_rng(1)
+    mesh = mesh.with_geometry(mesh.vertices + 0.05 * rng.standard_normal(mesh.vertices.shape))
+    model = pm.Model.vertex_model(mesh, 3.7, 0.5)
+    ev = model.evaluate(mesh)
+    H = ev.hessian.toarray()
+    np.testing.assert_array_equal(H, H.T)
+    Hfd = _fd_hessian(mesh, model)
+    assert _rel(Hfd, H) < 1e-6
+    diag, d2E = model.assembler.diagonal(mesh.corner_positions())
+    np.testing.assert_allclose(diag, np.diag(H), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(d2E, ev.d2E_de2, rtol=1e-12, atol=1e-13)
 
 
 def test_mixed_derivative_xi(setup):

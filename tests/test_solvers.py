@@ -79,3 +79,28 @@ def test_schur_moduli_agree_across_backends():
 def test_unknown_backend_is_a_clear_error():
     with pytest.raises(pm.ParameterError, match="unknown solver"):
         solvers.resolve_backend("magic")
+
+
+@pytest.mark.parametrize("backend", [b for b in BACKENDS if b != "dense"])
+def test_shifted_factorization_equals_the_shifted_matrix(backend):
+    """factorize(H, shift=c) is the factorization of H + c·I (PARDISO shifts the upper
+    triangle it extracts; the others add the diagonal), its inertia counts those of the
+    shifted matrix, and PARDISO reuses one analysis for every shift of one pattern."""
+    mesh = pm.generate.voronoi(60, seed=3)
+    model = pm.Model.vertex_model(mesh, 3.7, 1.0)
+    H = model.evaluate(mesh, order=2, mixed=False).hessian
+    n = H.shape[0]
+    rng = np.random.default_rng(0)
+    b = rng.standard_normal(n)
+    fz = solvers.Factorizer(backend)
+    w = np.linalg.eigvalsh(H.toarray())
+    mid = -0.5 * (w[n // 3] + w[n // 3 + 1])  # a third of the modes negative, none zero
+    for c in (0.5, 1e-3, mid):
+        F = fz.factorize(H, shift=c)
+        A = (H + c * sp.identity(n)).toarray()
+        x = F.solve(b)
+        assert np.abs(A @ x - b).max() < 1e-8 * np.abs(A).max() * np.abs(x).max()
+        if F.inertia is not None:
+            assert F.inertia[1] == int((w + c < 0).sum())
+    if backend == "pardiso":
+        assert fz.n_analyses == 1 and fz.n_factorizations == 3

@@ -12,7 +12,6 @@ and bands, which the accumulator turns into dense blocks once for all terms. Eve
 from __future__ import annotations
 
 import numpy as np
-from numpy.lib.stride_tricks import as_strided
 
 from ..errors import ParameterError
 
@@ -30,15 +29,15 @@ class Local:
     * constant templates c J (:meth:`add_template`; e.g. the area's ∂²A),
     * dense blocks (:meth:`add_dense`) for anything else.
 
-    The Hessian is built element-last, as an array (2m, 2m, n) (:meth:`assemble`), so that
+    The Hessian is built packed and element-last (:meth:`assemble`): the upper triangle of
+    each element's 2m × 2m block, row by row, as an array (P, n) with P = m(2m + 1), so that
     every operation is one long vector operation over the n elements (element-first blocks
-    of 2 × 2 entries would leave numpy with inner loops of length 2). Side factors and
-    templates that only couple a corner with itself and its two neighbours (the area's ∂²A)
-    are kept as a *band*: diagonal blocks D (m, 2, 2, n) and the blocks U (m, 2, 2, n) of
-    each corner i with corner i+1 (the block (i+1, i) is Uᵀ), at O(m) cost per element.
-    The rank-one factors are written as Σ_r (s_r a_r) a_rᵀ with a_r = √|c_r| ∇q_r and
-    s_r = sign c_r: every product is ±(a_ri a_rj), so the sum is exactly symmetric, and so
-    are the band and the templates.
+    of 2 × 2 entries would leave numpy with inner loops of length 2) and only half of the
+    symmetric entries are computed and scattered. Side factors and templates that only
+    couple a corner with itself and its two neighbours (the area's ∂²A) are kept as a
+    *band*: diagonal blocks D (m, 2, 2, n) and the blocks U (m, 2, 2, n) of each corner i
+    with corner i+1 (the block (i+1, i) is Uᵀ), at O(m) cost per element. The rank-one
+    factors are written as Σ_r (s_r a_r) a_rᵀ with a_r = √|c_r| ∇q_r and s_r = sign c_r.
 
     Parameters
     ----------
@@ -107,52 +106,113 @@ class Local:
         self._dense = h if self._dense is None else self._dense + h
 
     def assemble(self, out=None) -> np.ndarray:
-        """The summed local Hessians element-last, (2m, 2m, n): ``[2i + a, 2j + b, c]`` =
-        ∂²E_c/∂r_i^a ∂r_j^b; written into ``out`` (a flat float64 array of 4m²n entries)
-        when given."""
+        """The summed local Hessians, packed: the upper triangle (diagonal included) of each
+        element's 2m × 2m Hessian row by row, element-last, (P, n) with P = m(2m + 1):
+        ``[off(I) + J − I, c]`` = ∂²E_c/∂x_I ∂x_J for I ≤ J, x = (r_0x, r_0y, r_1x, …)
+        (:func:`packed_layout`). Written into ``out`` (a flat float64 array of P·n
+        entries) when given. Half the entries of the full blocks: the assembly scatters
+        each pair once and mirrors the sparse matrix (:mod:`polymech.assembly`)."""
         n, m = self.n, self.m
-        shape = (2 * m, 2 * m, n)
+        lay = packed_layout(m)
+        M, P = 2 * m, lay.P
         if self._soa is not None:
             if out is None:
                 return self._soa
-            h = out.reshape(shape)
+            h = out.reshape(P, n)
             h[...] = self._soa
             return h
-        h = np.empty(shape) if out is None else out.reshape(shape)
+        h = np.empty((P, n)) if out is None else out.reshape(P, n)
+        off = lay.off
         if self._vecs:
             a = [v * np.sqrt(np.abs(c)) for v, c in zip(self._vecs, self._coefs)]  # (2m, n)
             sa = [x * np.sign(c) for x, c in zip(a, self._coefs)]
-            tmp = np.empty((2 * m, n)) if len(a) > 1 else None
-            for i in range(2 * m):  # row by row: the operands stay in cache
-                np.multiply(a[0], sa[0][i], out=h[i])
+            tmp = np.empty((M, n)) if len(a) > 1 else None
+            for i in range(M):  # row i of the upper triangle: columns i … 2m − 1
+                seg = h[off[i]:off[i] + M - i]
+                np.multiply(a[0][i:], sa[0][i], out=seg)
                 for r in range(1, len(a)):
-                    np.multiply(a[r], sa[r][i], out=tmp)
-                    h[i] += tmp
+                    t = tmp[:M - i]
+                    np.multiply(a[r][i:], sa[r][i], out=t)
+                    seg += t
         else:
             h[...] = 0.0
         for coef, J in self._templates:
-            h += J[:, :, None] * coef
-        h5 = h.reshape(m, 2, m, 2, n)
+            h += J[lay.iu, lay.ju][:, None] * coef
         if self._D is not None:
-            s = h5.strides
-            st = (s[0] + s[2], s[1], s[3], s[4])
-            as_strided(h5, shape=(m, 2, 2, n), strides=st)[...] += self._D
-            U, Ut = self._U, np.swapaxes(self._U, 1, 2)
-            as_strided(h5[:-1, :, 1:], shape=(m - 1, 2, 2, n), strides=st)[...] += U[:-1]
-            as_strided(h5[1:, :, :-1], shape=(m - 1, 2, 2, n), strides=st)[...] += Ut[:-1]
-            h5[m - 1, :, 0] += U[m - 1]
-            h5[0, :, m - 1] += Ut[m - 1]
+            band = np.concatenate([self._D.reshape(4 * m, n)[lay.band_D],
+                                   self._U.reshape(4 * m, n)[lay.band_U]])
+            h[lay.band_target] += band
         if self._dense is not None:
-            h5 += np.moveaxis(self._dense, 0, -1)
+            h += self._dense.reshape(n, M, M)[:, lay.iu, lay.ju].T
         self._soa = h
         return h
 
+    def full(self) -> np.ndarray:
+        """The summed local Hessians unpacked, element-last (2m, 2m, n)."""
+        m = self.m
+        lay = packed_layout(m)
+        return self.assemble()[lay.full].reshape(2 * m, 2 * m, self.n)
+
     @property
     def hessian(self) -> np.ndarray:
-        """The summed local Hessians element-first, (n, m, 2, m, 2) (a view of
-        :meth:`assemble`)."""
+        """The summed local Hessians element-first, (n, m, 2, m, 2) (unpacked)."""
         m = self.m
-        return np.moveaxis(self.assemble().reshape(m, 2, m, 2, self.n), -1, 0)
+        return np.moveaxis(self.full().reshape(m, 2, m, 2, self.n), -1, 0)
+
+
+class PackedLayout:
+    """Index maps of the packed upper triangle of a 2m × 2m local Hessian (m corners).
+
+    Attributes
+    ----------
+    P : int
+        Packed entries, m(2m + 1).
+    iu, ju : ndarray (P,)
+        Row and column of each packed entry (row-major upper triangle).
+    off : ndarray (2m,)
+        Packed index of the diagonal entry of each row (rows are contiguous).
+    full : ndarray (4m²,)
+        Packed index of every entry of the full matrix (row-major), symmetric.
+    band_D, band_U, band_target : ndarray
+        Gathers from the band arrays D, U (as (4m, n), rows ``4i + 2a + b``) and where
+        their upper-triangle entries go: the diagonal blocks' a ≤ b entries, the blocks
+        (i, i + 1), and the wrap-around block (m − 1, 0) as its transpose (0, m − 1).
+    """
+
+    def __init__(self, m):
+        M = 2 * m
+        self.P = M * (M + 1) // 2
+        self.iu, self.ju = np.triu_indices(M)
+        self.off = np.array([i * M - i * (i - 1) // 2 for i in range(M)])
+        pk = np.empty((M, M), dtype=np.int64)
+        pk[self.iu, self.ju] = np.arange(self.P)
+        pk[self.ju, self.iu] = np.arange(self.P)
+        self.full = pk.ravel()
+        src_D, tgt_D, src_U, tgt_U = [], [], [], []
+        for i in range(m):
+            for a in range(2):
+                for b in range(2):
+                    if a <= b:
+                        src_D.append(4 * i + 2 * a + b)
+                        tgt_D.append(pk[2 * i + a, 2 * i + b])
+                    j = (i + 1) % m
+                    if m >= 3:
+                        src_U.append(4 * i + 2 * a + b)  # U[i][a, b]: entry (2i + a, 2j + b)
+                        tgt_U.append(pk[2 * i + a, 2 * j + b])
+        self.band_D = np.asarray(src_D)
+        self.band_U = np.asarray(src_U, dtype=np.int64)
+        self.band_target = np.asarray(tgt_D + tgt_U, dtype=np.int64)
+
+
+_LAYOUTS: dict = {}
+
+
+def packed_layout(m) -> PackedLayout:
+    """The cached :class:`PackedLayout` of m corners."""
+    lay = _LAYOUTS.get(m)
+    if lay is None:
+        lay = _LAYOUTS[m] = PackedLayout(m)
+    return lay
 
 
 _BANDS: dict = {}

@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError, SolverError
-from .sparse import upper
+from .sparse import UpperMap, add_diagonal
 
 log = logging.getLogger(__name__)
 
@@ -173,22 +173,31 @@ class _PardisoHandle:
         s.set_iparm(21, 1)   # Bunch–Kaufman 1x1 and 2x2 pivoting
         self.s = s
         self.pattern = None
+        self.umap = None
+        self.U = None
         self.gen = 0
         self.n_analyses = 0
 
-    def factor(self, U):
-        n = U.shape[0]
-        same = (self.pattern is not None and self.pattern[0].shape == U.indptr.shape
-                and self.pattern[1].shape == U.indices.shape
-                and np.array_equal(self.pattern[0], U.indptr)
-                and np.array_equal(self.pattern[1], U.indices))
+    def factor(self, A, shift=0.0):
+        """Factorize A + shift·I (full symmetric CSR); True when the analysis was reused."""
+        n = A.shape[0]
+        A = sp.csr_matrix(A)
+        if self.umap is None or not self.umap.matches(A):
+            self.umap = UpperMap(A)
+        self.U = None  # the superseded factorization's matrix goes before the new one is made
+        U = self.umap(A, shift)
+        P = self.pattern
+        same = P is not None and (
+            (P[0] is U.indptr and P[1] is U.indices)
+            or (P[0].shape == U.indptr.shape and P[1].shape == U.indices.shape
+                and np.array_equal(P[0], U.indptr) and np.array_equal(P[1], U.indices)))
         zero = np.zeros((n, 1))
         if not same:
             if self.pattern is not None:
                 self.release()
             self.s.set_phase(11)
             self.s._call_pardiso(U, zero)
-            self.pattern = (U.indptr.copy(), U.indices.copy())
+            self.pattern = (U.indptr, U.indices)  # read-only arrays of the map
             self.n_analyses += 1
         self.s.set_phase(22)
         self.s._call_pardiso(U, zero)
@@ -214,11 +223,11 @@ class _PardisoHandle:
 class _Pardiso(Factorization):
     backend = "pardiso"
 
-    def __init__(self, A, handle):
+    def __init__(self, A, handle, shift=0.0):
         t0 = time.perf_counter()
         self.n = A.shape[0]
         self._h = handle
-        self.reused_analysis = handle.factor(upper(A))
+        self.reused_analysis = handle.factor(A, shift)
         s = handle.s
         self.inertia = (int(s.get_iparm(22)), int(s.get_iparm(23)))
         self.perturbed = int(s.get_iparm(14))
@@ -326,15 +335,19 @@ class Factorizer:
             return self.n_factorizations
         return self._closed_analyses + (self._handle.n_analyses if self._handle else 0)
 
-    def factorize(self, A) -> Factorization:
-        """Factorize symmetric ``A`` (sparse or dense, (n, n)); raises
-        ``numpy.linalg.LinAlgError`` when the backend finds it singular."""
+    def factorize(self, A, shift=0.0) -> Factorization:
+        """Factorize symmetric ``A + shift·I`` (``A`` sparse or dense, (n, n)); raises
+        ``numpy.linalg.LinAlgError`` when the backend finds it singular. PARDISO takes the
+        shift on the upper triangle it extracts (no shifted copy of A)."""
         try:
             if self.backend == "pardiso":
                 if self._handle is None:
                     self._handle = _PardisoHandle()
-                F = _Pardiso(A, self._handle)
+                F = _Pardiso(A if sp.issparse(A) else sp.csr_matrix(A), self._handle, shift)
             else:
+                if shift:
+                    A = (add_diagonal(sp.csr_matrix(A), shift) if sp.issparse(A)
+                         else np.asarray(A, dtype=float) + shift * np.eye(A.shape[0]))
                 F = {"superlu": _SuperLU, "cholmod": _Cholmod, "dense": _Dense}[self.backend](A)
         except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
             raise np.linalg.LinAlgError(f"{self.backend} factorization failed: {exc}") from exc

@@ -22,21 +22,30 @@ import scipy.sparse as sp
 from ..tolerances import SOLVE_RTOL, ZERO_TOL
 from .modes import ModeCount, count_modes
 from .pinv import SolveReport, pinv_solve
-from .sparse import diag_scale, row_of_entry
+from .sparse import diag_scale
 
 
 def constrain(H, fixed, diag, rows=None):
     """H with the rows and columns of ``fixed`` DOFs zeroed and ``diag`` on their diagonal,
-    same pattern (CSR, (n, n)). ``fixed``: int array of DOF ids, or a boolean mask (n,)."""
+    same pattern (CSR, (n, n)). ``fixed``: int array of DOF ids, or a boolean mask (n,).
+
+    Memory: one copy of the data and one boolean per entry (no row index per entry: at
+    10⁶ cells that was 0.8 GB on top of the factorization). ``rows`` is accepted for
+    backward compatibility and ignored."""
     n = H.shape[0]
     mask = np.zeros(n, dtype=bool)
     mask[fixed] = True
-    rows = row_of_entry(H) if rows is None else rows
-    hit = mask[rows] | mask[H.indices]
-    data = np.where(hit, 0.0, H.data)
-    data[hit & (rows == H.indices)] = diag
+    f = np.flatnonzero(mask)
+    data = H.data.copy()
+    data[mask[H.indices]] = 0.0  # the fixed columns
+    lo, hi = H.indptr[f].astype(np.int64), H.indptr[f + 1].astype(np.int64)
+    cnt = hi - lo
+    pos = np.repeat(lo - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt) + np.arange(cnt.sum())
+    data[pos] = 0.0  # the fixed rows
+    r = np.repeat(f, cnt)
+    data[pos[H.indices[pos] == r]] = diag
     A = sp.csr_matrix((data, H.indices, H.indptr), shape=H.shape)
-    A.has_sorted_indices = True
+    A.has_sorted_indices = H.has_sorted_indices
     return A
 
 

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from ..tolerances import ZERO_TOL
 from .backends import Factorization, Factorizer
-from .sparse import add_diagonal, diag_scale, diagonal_positions
+from .sparse import diag_scale
 
 log = logging.getLogger(__name__)
 
@@ -80,16 +80,15 @@ def count_modes(H, zero_tol=ZERO_TOL, backend="auto", need_zero=True, scale=None
     n = H.shape[0]
     tau = zero_tol * (diag_scale(H) if scale is None else max(float(scale), 1e-300))
     H = sp.csr_matrix(H)
-    dpos = diagonal_positions(H)
     fz = backend if isinstance(backend, Factorizer) else Factorizer(backend)
     nf = 0
     if need_zero:
-        Fm = fz.factorize(add_diagonal(H, -tau, dpos))
+        Fm = fz.factorize(H, shift=-tau)
         nf += 1
         n_below = None if Fm.inertia is None else Fm.inertia[1]
         if n_below == 0:  # H − τI positive definite: rigid, one factorization suffices
             return ModeCount(0, 0, tau, Fm, -tau, nf, time.perf_counter() - t0)
-    Fp = fz.factorize(add_diagonal(H, tau, dpos))
+    Fp = fz.factorize(H, shift=tau)
     nf += 1
     n_neg = None if Fp.inertia is None else Fp.inertia[1]
     n_zero = None
@@ -172,7 +171,7 @@ def lowest_mode(H, fz: Factorizer, shift0, maxiter=2000):
     shift = shift0
     F = None
     for _ in range(40):
-        F = fz.factorize(add_diagonal(H, shift))
+        F = fz.factorize(H, shift=shift)
         if F.inertia is None or F.inertia[1] == 0:
             break
         shift *= 4.0

@@ -8,8 +8,9 @@ import scipy.sparse as sp
 
 
 def row_of_entry(A) -> np.ndarray:
-    """Row index of every stored entry of a CSR matrix, (nnz,)."""
-    return np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    """Row index of every stored entry of a CSR matrix, (nnz,) (int32 where it fits)."""
+    dtype = np.int32 if A.shape[0] < 2**31 - 1 else np.int64
+    return np.repeat(np.arange(A.shape[0], dtype=dtype), np.diff(A.indptr))
 
 
 def diagonal_positions(A) -> np.ndarray | None:
@@ -36,18 +37,59 @@ def scaled(A, s, rows=None):
     return B
 
 
+class UpperMap:
+    """Where the upper triangle (diagonal included) of a CSR pattern sits in its data: built
+    once per pattern, it extracts ``triu(A + shift·I)`` for any A of that pattern with one
+    masked copy of the data (no row index array, no full shifted copy per call).
+
+    Parameters
+    ----------
+    A : CSR matrix (n, n)
+        The pattern (its indices are sorted in place if they are not).
+    """
+
+    def __init__(self, A):
+        if not A.has_sorted_indices:
+            A.sort_indices()
+        n = A.shape[0]
+        rows = row_of_entry(A)
+        self.keep = A.indices >= rows  # (nnz,) bool
+        self.shape = A.shape
+        self._src = (A.indptr, A.indices)
+        indptr = np.zeros(n + 1, dtype=A.indptr.dtype)
+        np.cumsum(np.bincount(rows[self.keep], minlength=n), out=indptr[1:])
+        self.indptr = indptr
+        self.indices = A.indices[self.keep]
+        del rows
+        first = indptr[:-1]  # in a sorted upper row the diagonal comes first
+        has = (np.diff(indptr) > 0)
+        ok = np.zeros(n, dtype=bool)
+        ok[has] = self.indices[first[has]] == np.flatnonzero(has)
+        self.diag = first if ok.all() else None
+        for a in (self.indptr, self.indices):
+            a.flags.writeable = False
+
+    def matches(self, A) -> bool:
+        """True when ``A`` has this very pattern (the same index arrays)."""
+        return (A.shape == self.shape and A.indptr is self._src[0]
+                and A.indices is self._src[1])
+
+    def __call__(self, A, shift=0.0):
+        """The upper triangle of ``A + shift·I`` (CSR, sorted, explicit zeros kept)."""
+        if shift and self.diag is None:  # a diagonal entry is missing: a new pattern
+            return upper(add_diagonal(A, shift))
+        data = A.data[self.keep]
+        if shift:
+            data[self.diag] += shift
+        U = sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
+        U.has_sorted_indices = True
+        return U
+
+
 def upper(A):
     """Upper triangle of a CSR matrix, explicit zeros kept (``sp.triu`` may prune them)."""
     A = sp.csr_matrix(A)
-    A.sort_indices()
-    n = A.shape[0]
-    rows = row_of_entry(A)
-    keep = A.indices >= rows
-    indptr = np.zeros(n + 1, dtype=A.indptr.dtype)
-    np.cumsum(np.bincount(rows[keep], minlength=n), out=indptr[1:])
-    U = sp.csr_matrix((A.data[keep], A.indices[keep], indptr), shape=A.shape)
-    U.has_sorted_indices = True
-    return U
+    return UpperMap(A)(A)
 
 
 def diag_scale(H) -> float:

@@ -73,7 +73,6 @@ def newton(state, ctx) -> Outcome:
     polish_left, last_metric, last_step = opts.polish_steps, None, np.inf
     indefinite_streak = 0
     step_tol = opts.step_tol * ctx.L_ref
-    dpos_cache = {}
     while True:
         if ctx.n_newton >= opts.max_iter:
             return Outcome("budget", state)
@@ -119,7 +118,7 @@ def newton(state, ctx) -> Outcome:
                 ctx.n_newton += 1
                 continue
         # ------------------------------------------------------------ damped Newton step
-        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu, dpos_cache)
+        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu)
         ctx.n_newton += 1
         indefinite_streak = indefinite_streak + 1 if raised else 0
         if step is None:
@@ -131,16 +130,11 @@ def newton(state, ctx) -> Outcome:
         last_step = step[1]
 
 
-def _damped_step(state, ev, ctx, mu, nu, dpos_cache):
+def _damped_step(state, ev, ctx, mu, nu):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
     (None, mu, nu, raised) when no trial was acceptable."""
     H = ev.hessian
     h_bar = linalg.diag_scale(H)
-    key = id(H.indices)
-    if key not in dpos_cache:
-        dpos_cache.clear()
-        dpos_cache[key] = linalg.diagonal_positions(H)
-    dpos = dpos_cache[key]
     g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
     md = state.modes
     nb = len(md)
@@ -155,7 +149,7 @@ def _damped_step(state, ev, ctx, mu, nu, dpos_cache):
     for attempt in range(60):
         t0 = time.perf_counter()
         try:
-            F = ctx.fz.factorize(linalg.add_diagonal(H, mu * h_bar, dpos))
+            F = ctx.fz.factorize(H, shift=mu * h_bar)
         except np.linalg.LinAlgError:
             F = None
         ctx.timings["factorization"] += time.perf_counter() - t0

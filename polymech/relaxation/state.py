@@ -27,7 +27,6 @@ import numpy as np
 from ..box import deformation_gradient
 from ..errors import ParameterError
 from ..linalg import constrain
-from ..linalg.sparse import row_of_entry
 
 
 class Step:
@@ -82,7 +81,6 @@ class State:
         self.nv = mesh.n_vertices
         self.fixed = np.array([0, 1])  # vertex 0 pinned
         self.cell_ids = np.arange(mesh.n_cells) if cell_ids is None else cell_ids
-        self._rows = None
 
     @property
     def assembler(self):
@@ -120,9 +118,7 @@ class State:
     # ------------------------------------------------------------------ linear algebra
     def constrained(self, H, diag):
         """The pinned vertex Hessian (same pattern as H)."""
-        if self._rows is None or len(self._rows) != H.nnz:
-            self._rows = row_of_entry(H)
-        return constrain(H, self.fixed, diag, rows=self._rows)
+        return constrain(H, self.fixed, diag)
 
     def box_step(self, de_modes) -> np.ndarray:
         """The Voigt box strain (3,) of the relaxed modes' components ``de_modes``."""
