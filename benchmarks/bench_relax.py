@@ -1,7 +1,8 @@
 """Disordered tissue at real sizes: relaxations of periodic Voronoi tissues (issue 10 targets).
 
     python benchmarks/bench_relax.py [--sizes 1000 10000 100000] [--seeds 1 2 3]
-                                     [--p0 3.5] [--near 3.9] [--out benchmarks/results/relax.txt]
+                                     [--p0 3.5] [--near 3.9] [--near-sizes 1000 10000]
+                                     [--out benchmarks/results/relax.txt]
 
 For every (N, seed) in its own subprocess (peak memory is its own): generate the Voronoi tissue,
 relax it (FIRE, Newton, T1/T2, stability check; p0 = 3.5, r = 1), then time
@@ -84,6 +85,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3])
     ap.add_argument("--p0", type=float, default=3.5)
     ap.add_argument("--near", type=float, default=3.9)
+    ap.add_argument("--near-sizes", type=int, nargs="*", default=None,
+                    help="sizes of the --near runs (default: the sizes below 10^5)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--one", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -93,7 +96,9 @@ def main(argv=None):
         return 0
     cases = [(n, s, args.p0) for n in args.sizes for s in args.seeds]
     if args.near:
-        cases += [(n, s, args.near) for n in args.sizes if n < 100000 for s in args.seeds[:1]]
+        near = args.near_sizes if args.near_sizes is not None else [
+            n for n in args.sizes if n < 100000]
+        cases += [(n, s, args.near) for n in near for s in args.seeds[:1]]
     rows = []
     head = (f"{'N':>7} {'seed':>4} {'p0':>4} {'status':>13} {'max f':>8} {'|σ|':>8} {'neg':>3} "
             f"{'T1':>6} {'T2':>3} {'relax s':>8} {'fact s':>7} {'relax/f':>7} {'mod/f':>6} "

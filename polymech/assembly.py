@@ -31,7 +31,7 @@ large meshes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -95,7 +95,12 @@ class Evaluation:
     ----------
     energy : float
     gradient : ndarray (V, 2)
+    hessian_upper : scipy.sparse.csr_matrix (2V, 2V) or None
+        The upper triangle (diagonal included) of the Hessian, sorted, as assembled: what
+        the factorizations take (:meth:`polymech.linalg.Factorizer.factorize` with
+        ``upper=True``).
     hessian : scipy.sparse.csr_matrix (2V, 2V) or None
+        The full symmetric Hessian, built from ``hessian_upper`` on first access.
     xi : ndarray (2V, 3) or None
         Ξ = ∂²E/∂u∂e, one column per Voigt mode.
     dE_de : ndarray (3,) or None
@@ -106,10 +111,23 @@ class Evaluation:
 
     energy: float
     gradient: np.ndarray
-    hessian: sp.csr_matrix | None = None
+    hessian_upper: sp.csr_matrix | None = None
     xi: np.ndarray | None = None
     dE_de: np.ndarray | None = None
     d2E_de2: np.ndarray | None = None
+    _full_pattern: object = field(default=None, repr=False, compare=False)
+    _hessian: sp.csr_matrix | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def hessian(self):
+        """The full symmetric Hessian (CSR, sorted, exactly symmetric), or None."""
+        if self._hessian is None and self.hessian_upper is not None:
+            indptr, cols, src = self._full_pattern()
+            n = self.hessian_upper.shape[0]
+            H = sp.csr_matrix((self.hessian_upper.data[src], cols, indptr), shape=(n, n))
+            H.has_sorted_indices = True
+            self._hessian = H
+        return self._hessian
 
 
 class Assembler:
@@ -161,68 +179,88 @@ class Assembler:
         return d
 
     def _build_pattern(self):
-        """CSR pattern from the unique coupled vertex pairs (a, b); every pair owns the 2×2
-        block of entries (2a+α, 2b+β). Row 2a+α holds, for each neighbour b of a in
-        ascending order, columns 2b and 2b+1, so the data slot of a local entry is
-        ``base[a, b] + α · 2 deg(a) + β`` with ``base = 4 cumdeg(a) + 2 rank(b | a)``."""
+        """The upper-triangle CSR pattern (row ≤ column) from the unique coupled vertex
+        pairs a ≤ b; every pair owns the entries (2a+α, 2b+β) that lie in the upper
+        triangle. Row 2a holds, for each neighbour b ≥ a of a in ascending order (a first),
+        columns 2b and 2b+1; row 2a+1 the same without column 2a. So the upper slot of the
+        entry (2a+α, 2b+β) is ``ubase[a, b] + α (2 degᵤ(a) − 1) + β`` with
+        ``ubase = ustart(a) + 2 rank(b | a)``, degᵤ(a) the number of neighbours b ≥ a."""
         V = self.topology.n_vertices
         keys = []
         for s in self.sets:
             vi = s.verts[:, :, None]
             vj = s.verts[:, None, :]
-            keys.append((vi * V + vj).ravel())
+            keys.append((np.minimum(vi, vj) * V + np.maximum(vi, vj)).ravel())
         srt = np.sort(np.concatenate(keys))
         uniq = srt[np.concatenate([[True], srt[1:] != srt[:-1]])]  # (np.unique hashes: slow)
+        del srt
         a = uniq // V
         b = uniq % V
-        deg = np.bincount(a, minlength=V)
-        cum = np.concatenate([[0], np.cumsum(deg)])
+        degu = np.bincount(a, minlength=V)
+        row_len = np.empty(2 * V, dtype=np.int64)
+        row_len[0::2] = 2 * degu
+        row_len[1::2] = np.maximum(2 * degu - 1, 0)  # (a vertex in no element: empty rows)
+        nnz = int(row_len.sum())
+        dtype = np.int32 if 4 * len(uniq) < 2**31 - 1 else np.int64
+        indptr = np.zeros(2 * V + 1, dtype=dtype)
+        np.cumsum(row_len, out=indptr[1:])
+        cum = np.concatenate([[0], np.cumsum(degu)])
         rank = np.arange(len(uniq)) - cum[a]
-        base_pair = 4 * cum[a] + 2 * rank
-        nnz = 4 * len(uniq)
-        dtype = np.int32 if nnz < 2**31 - 1 else np.int64
+        ubase = indptr[2 * a].astype(np.int64) + 2 * rank
         for s, k in zip(self.sets, keys):
             pos = np.searchsorted(uniq, k)
-            s.pairs = base_pair[pos].astype(dtype).reshape(len(s.ids), s.m, s.m)
-        self._deg2 = (2 * deg).astype(dtype)
-        rows_deg = np.repeat(2 * deg, 2)  # entries per dof row
-        indptr = np.zeros(2 * V + 1, dtype=dtype)
-        np.cumsum(rows_deg, out=indptr[1:])
-        # columns: for each pair block, row 2a gets (2b, 2b+1) at base, row 2a+1 at base + 2deg
+            s.pairs = ubase[pos].astype(dtype).reshape(len(s.ids), s.m, s.m)
+        self._udeg = (2 * degu - 1).astype(dtype)
         cols = np.empty(nnz, dtype=dtype)
         c0 = (2 * b).astype(dtype)
-        for alpha in (0, 1):
-            off = base_pair + alpha * 2 * deg[a]
-            cols[off] = c0
-            cols[off + 1] = c0 + 1
-        # the local blocks are scattered into the upper triangle only (row ≤ column); every
-        # entry takes its value from its mirror image: itself above the diagonal, the slot of
-        # (column, row) below it (the pattern is symmetric)
-        rows = np.repeat(np.arange(2 * V, dtype=np.int64), rows_deg)
-        key = rows * (2 * V) + cols
-        lower = np.flatnonzero(rows > cols)
-        mirror = np.arange(nnz, dtype=dtype)
-        mirror[lower] = np.searchsorted(key, cols[lower].astype(np.int64) * (2 * V)
-                                        + rows[lower]).astype(dtype)
-        del rows, key, lower
-        self._mirror = mirror
+        cols[ubase] = c0  # row 2a: (2b, 2b + 1)
+        cols[ubase + 1] = c0 + 1
+        off = ubase + 2 * degu[a] - 1  # row 2a + 1: (2b, 2b + 1), only 2a + 1 when b = a
+        other = b > a
+        cols[off[other]] = c0[other]
+        cols[off + 1] = c0 + 1
         self._pattern = (indptr, cols, nnz)
+        self._full = None
+
+    def _full_pattern(self):
+        """The full CSR pattern (indptr, cols) and, for each of its entries, the upper slot
+        holding its value (its own, or its transpose's below the diagonal); built on first
+        use (the relaxation's Newton phase needs the upper triangle only)."""
+        if self._full is None:
+            indptr_u, cols_u, nnz_u = self._pattern
+            n = self.n_dof
+            rows_u = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr_u))
+            cu = cols_u.astype(np.int64)
+            off = rows_u != cu
+            # full entries: the upper ones and the mirrored strictly upper ones
+            r = np.concatenate([rows_u, cu[off]])
+            c = np.concatenate([cu, rows_u[off]])
+            src = np.concatenate([np.arange(nnz_u), np.flatnonzero(off)])
+            order = np.argsort(r * n + c, kind="stable")
+            dtype = cols_u.dtype
+            cols = c[order].astype(dtype)
+            src = src[order].astype(dtype)
+            indptr = np.zeros(n + 1, dtype=dtype)
+            np.cumsum(np.bincount(r, minlength=n), out=indptr[1:])
+            self._full = (indptr, cols, src)
+        return self._full
 
     def _chunk_slots(self, s, lo, hi):
         """Upper-triangle data slots of the packed local Hessian entries of rows lo:hi of
         ``s``, in the element-last (P, n) order of :meth:`Local.assemble` (int64): the entry
-        (I, J), I ≤ J, of an element couples DOFs d_I and d_J and goes to the slot of
-        (min, max) — both halves of the sparse matrix come from it by the mirror map."""
+        (I, J), I ≤ J, of an element couples DOFs d_I and d_J and goes to the upper slot of
+        (min, max)."""
         lay = packed_layout(s.m)
-        i, a = (lay.iu // 2)[:, None], (lay.iu % 2)[:, None]
-        j, b = (lay.ju // 2)[:, None], (lay.ju % 2)[:, None]
+        i, a = lay.iu // 2, (lay.iu % 2)[:, None]
+        j, b = lay.ju // 2, (lay.ju % 2)[:, None]
         verts = s.verts[lo:hi].T  # (m, n)
-        pairs = np.moveaxis(s.pairs[lo:hi], 0, -1).astype(np.int64)  # (m, m, n)
-        vi, vj = verts[i[:, 0]], verts[j[:, 0]]  # (P, n)
-        d2 = self._deg2
-        swap = 2 * vi + a > 2 * vj + b
-        return np.where(swap, pairs[j[:, 0], i[:, 0]] + b * d2[vj] + a,
-                        pairs[i[:, 0], j[:, 0]] + a * d2[vi] + b).ravel()
+        base = np.moveaxis(s.pairs[lo:hi], 0, -1)[i, j].astype(np.int64)  # (P, n)
+        vi, vj = verts[i], verts[j]
+        swap = (vi > vj) | ((vi == vj) & (a > b))
+        row_vertex = np.minimum(vi, vj)
+        alpha = np.where(swap, b, a)
+        beta = np.where(swap, a, b)
+        return (base + alpha * self._udeg[row_vertex] + beta).ravel()
 
     def _chunk_doubles(self, s, lo, hi):
         """Flat positions (in :meth:`_chunk_slots` order) of off-diagonal local entries
@@ -283,7 +321,7 @@ class Assembler:
 
     @property
     def nnz(self) -> int:
-        """Stored entries of the Hessian (pattern built on first use)."""
+        """Stored entries of the Hessian's upper triangle (pattern built on first use)."""
         if self._pattern is None:
             self._build_pattern()
         return self._pattern[2]
@@ -437,17 +475,17 @@ class Assembler:
                     data = part
                 else:
                     data += part
-        hess = None
+        upper = None
         if order >= 2:
             indptr, cols, nnz = self._pattern
             if data is None:
                 data = np.zeros(nnz)
-            data = data[self._mirror]  # the lower triangle from the upper one
-            hess = sp.csr_matrix((data, cols, indptr), shape=(n, n))
-            hess.has_sorted_indices = True
+            upper = sp.csr_matrix((data, cols, indptr), shape=(n, n))
+            upper.has_sorted_indices = True
         if d2E is not None:
             d2E = 0.5 * (d2E + d2E.T)
-        return Evaluation(energy, grad.reshape(-1, 2), hess, xi, dE, d2E)
+        return Evaluation(energy, grad.reshape(-1, 2), upper, xi, dE, d2E,
+                          self._full_pattern if order >= 2 else None)
 
 
 def fixed_dofs(mesh) -> np.ndarray:

@@ -30,7 +30,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError, SolverError
-from .sparse import UpperMap, add_diagonal
+from .sparse import (UpperMap, add_diagonal, full_from_upper,
+                     upper_diagonal_positions)
 
 log = logging.getLogger(__name__)
 
@@ -174,18 +175,34 @@ class _PardisoHandle:
         self.s = s
         self.pattern = None
         self.umap = None
+        self.udiag = None
         self.U = None
         self.gen = 0
         self.n_analyses = 0
 
-    def factor(self, A, shift=0.0):
-        """Factorize A + shift·I (full symmetric CSR); True when the analysis was reused."""
+    def factor(self, A, shift=0.0, upper=False):
+        """Factorize A + shift·I (full symmetric CSR, or its sorted upper triangle with
+        ``upper``); True when the analysis was reused."""
         n = A.shape[0]
         A = sp.csr_matrix(A)
-        if self.umap is None or not self.umap.matches(A):
-            self.umap = UpperMap(A)
         self.U = None  # the superseded factorization's matrix goes before the new one is made
-        U = self.umap(A, shift)
+        if upper:
+            U = A
+            if shift:
+                if self.udiag is None or self.udiag[0] is not A.indices:
+                    self.udiag = (A.indices, upper_diagonal_positions(A))
+                pos = self.udiag[1]
+                if pos is None:
+                    U = UpperMap(full_from_upper(A))(full_from_upper(A), shift)
+                else:
+                    data = A.data.copy()
+                    data[pos] += shift
+                    U = sp.csr_matrix((data, A.indices, A.indptr), shape=A.shape)
+                    U.has_sorted_indices = True
+        else:
+            if self.umap is None or not self.umap.matches(A):
+                self.umap = UpperMap(A)
+            U = self.umap(A, shift)
         P = self.pattern
         same = P is not None and (
             (P[0] is U.indptr and P[1] is U.indices)
@@ -223,11 +240,11 @@ class _PardisoHandle:
 class _Pardiso(Factorization):
     backend = "pardiso"
 
-    def __init__(self, A, handle, shift=0.0):
+    def __init__(self, A, handle, shift=0.0, upper=False):
         t0 = time.perf_counter()
         self.n = A.shape[0]
         self._h = handle
-        self.reused_analysis = handle.factor(A, shift)
+        self.reused_analysis = handle.factor(A, shift, upper)
         s = handle.s
         self.inertia = (int(s.get_iparm(22)), int(s.get_iparm(23)))
         self.perturbed = int(s.get_iparm(14))
@@ -335,16 +352,20 @@ class Factorizer:
             return self.n_factorizations
         return self._closed_analyses + (self._handle.n_analyses if self._handle else 0)
 
-    def factorize(self, A, shift=0.0) -> Factorization:
-        """Factorize symmetric ``A + shift·I`` (``A`` sparse or dense, (n, n)); raises
+    def factorize(self, A, shift=0.0, upper=False) -> Factorization:
+        """Factorize symmetric ``A + shift·I`` (``A`` sparse or dense, (n, n); with
+        ``upper``, ``A`` is the sorted upper triangle of the matrix, CSR); raises
         ``numpy.linalg.LinAlgError`` when the backend finds it singular. PARDISO takes the
-        shift on the upper triangle it extracts (no shifted copy of A)."""
+        shift on the upper triangle it extracts or is given (no shifted full copy)."""
         try:
             if self.backend == "pardiso":
                 if self._handle is None:
                     self._handle = _PardisoHandle()
-                F = _Pardiso(A if sp.issparse(A) else sp.csr_matrix(A), self._handle, shift)
+                F = _Pardiso(A if sp.issparse(A) else sp.csr_matrix(A), self._handle, shift,
+                             upper)
             else:
+                if upper:
+                    A = full_from_upper(A)
                 if shift:
                     A = (add_diagonal(sp.csr_matrix(A), shift) if sp.issparse(A)
                          else np.asarray(A, dtype=float) + shift * np.eye(A.shape[0]))

@@ -97,3 +97,32 @@ def diag_scale(H) -> float:
     d = np.abs(H.diagonal())
     s = float(d.mean()) if len(d) else 1.0
     return s if s > 0 else 1.0
+
+
+def upper_diagonal_positions(U) -> np.ndarray | None:
+    """Positions of the diagonal entries in the data of a sorted upper-triangular CSR
+    matrix (the first entry of each row), or None if one is missing."""
+    first = U.indptr[:-1]
+    n = U.shape[0]
+    if n == 0:
+        return first
+    has = np.diff(U.indptr) > 0
+    if not has.all() or not np.array_equal(U.indices[first], np.arange(n)):
+        return None
+    return first
+
+
+def sym_matvec(U, x):
+    """A x for the symmetric A whose upper triangle (diagonal included) is the CSR ``U``:
+    U x + Uᵀ x − diag(U) x, for x (n,) or (n, k)."""
+    d = U.diagonal()
+    y = U @ x + U.T @ x
+    return y - (d[:, None] * x if np.ndim(x) == 2 else d * x)
+
+
+def full_from_upper(U):
+    """The full symmetric CSR matrix of its upper triangle ``U`` (explicit zeros kept)."""
+    L = sp.triu(U, k=1).T.tocsr()
+    A = (sp.csr_matrix(U) + L).tocsr()
+    A.sort_indices()
+    return A

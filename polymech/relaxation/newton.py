@@ -133,7 +133,7 @@ def newton(state, ctx) -> Outcome:
 def _damped_step(state, ev, ctx, mu, nu):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
     (None, mu, nu, raised) when no trial was acceptable."""
-    H = ev.hessian
+    H = ev.hessian_upper  # the upper triangle: all a factorization takes
     h_bar = linalg.diag_scale(H)
     g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
     md = state.modes
@@ -149,7 +149,7 @@ def _damped_step(state, ev, ctx, mu, nu):
     for attempt in range(60):
         t0 = time.perf_counter()
         try:
-            F = ctx.fz.factorize(H, shift=mu * h_bar)
+            F = ctx.fz.factorize(H, shift=mu * h_bar, upper=True)
         except np.linalg.LinAlgError:
             F = None
         ctx.timings["factorization"] += time.perf_counter() - t0

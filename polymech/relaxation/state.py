@@ -27,6 +27,7 @@ import numpy as np
 from ..box import deformation_gradient
 from ..errors import ParameterError
 from ..linalg import constrain
+from ..linalg.sparse import sym_matvec
 
 
 class Step:
@@ -131,7 +132,7 @@ class State:
         du = step.du.ravel()
         de = step.de[self.modes]
         g = ev.gradient.ravel()
-        q = g @ du + 0.5 * du @ (ev.hessian @ du)
+        q = g @ du + 0.5 * du @ sym_matvec(ev.hessian_upper, du)
         if self.relax_box:
             xi = ev.xi[:, self.modes]
             D = ev.d2E_de2[np.ix_(self.modes, self.modes)]
