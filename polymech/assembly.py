@@ -220,28 +220,52 @@ class Assembler:
         cols[off[other]] = c0[other]
         cols[off + 1] = c0 + 1
         self._pattern = (indptr, cols, nnz)
+        self._upairs = (uniq, ubase)  # for the full pattern, built on demand
         self._full = None
 
     def _full_pattern(self):
         """The full CSR pattern (indptr, cols) and, for each of its entries, the upper slot
         holding its value (its own, or its transpose's below the diagonal); built on first
-        use (the relaxation's Newton phase needs the upper triangle only)."""
+        use (the relaxation's Newton phase needs the upper triangle only), at the level of
+        vertex pairs: row 2a+α of the full matrix holds columns 2b, 2b+1 of every neighbour
+        b of a in ascending order, so its entry (2a+α, 2b+β) sits at
+        ``4 cumdeg(a) + 2 rank(b | a) + α · 2 deg(a) + β``."""
         if self._full is None:
-            indptr_u, cols_u, nnz_u = self._pattern
-            n = self.n_dof
-            rows_u = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr_u))
-            cu = cols_u.astype(np.int64)
-            off = rows_u != cu
-            # full entries: the upper ones and the mirrored strictly upper ones
-            r = np.concatenate([rows_u, cu[off]])
-            c = np.concatenate([cu, rows_u[off]])
-            src = np.concatenate([np.arange(nnz_u), np.flatnonzero(off)])
-            order = np.argsort(r * n + c, kind="stable")
-            dtype = cols_u.dtype
-            cols = c[order].astype(dtype)
-            src = src[order].astype(dtype)
-            indptr = np.zeros(n + 1, dtype=dtype)
-            np.cumsum(np.bincount(r, minlength=n), out=indptr[1:])
+            V = self.topology.n_vertices
+            uniq_u, ubase = self._upairs
+            a_u, b_u = uniq_u // V, uniq_u % V
+            off = a_u != b_u
+            a = np.concatenate([a_u, b_u[off]])  # every ordered pair (a, b)
+            b = np.concatenate([b_u, a_u[off]])
+            ub = np.concatenate([ubase, ubase[off]])  # upper base of (min, max)
+            order = np.argsort(a * V + b, kind="stable")
+            a, b, ub = a[order], b[order], ub[order]
+            del order, a_u, b_u, off
+            deg = np.bincount(a, minlength=V)
+            cum = np.concatenate([[0], np.cumsum(deg)])
+            base = 4 * cum[a] + 2 * (np.arange(len(a)) - cum[a])
+            nnz = 4 * len(a)
+            dtype = self._pattern[1].dtype
+            indptr = np.zeros(2 * V + 1, dtype=dtype)
+            np.cumsum(np.repeat(2 * deg, 2), out=indptr[1:])
+            cols = np.empty(nnz, dtype=dtype)
+            src = np.empty(nnz, dtype=dtype)
+            udeg = self._udeg.astype(np.int64)
+            lo = np.minimum(a, b)
+            for alpha in (0, 1):
+                for beta in (0, 1):
+                    slot = base + alpha * 2 * deg[a] + beta
+                    cols[slot] = 2 * b + beta
+                    # the upper entry holding (2a+α, 2b+β): itself when a < b, its
+                    # transpose (2b+β, 2a+α) when a > b; on a diagonal block the lower
+                    # corner (α, β) = (1, 0) reads (0, 1)
+                    up_a = np.where(a <= b, alpha, beta)
+                    up_b = np.where(a <= b, beta, alpha)
+                    if alpha > beta:
+                        same = a == b
+                        up_a = np.where(same, beta, up_a)
+                        up_b = np.where(same, alpha, up_b)
+                    src[slot] = ub + up_a * udeg[lo] + up_b
             self._full = (indptr, cols, src)
         return self._full
 
