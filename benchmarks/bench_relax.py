@@ -11,7 +11,9 @@ relax it (FIRE, Newton, T1/T2, stability check; p0 = 3.5, r = 1), then time
   numeric factorization, median of 3) — the unit of the targets,
 * the moduli stage after the relaxation (Schur moduli reusing the relaxation's final
   factorization),
-* energy + gradient and the Hessian assembly at the final state (medians of 5),
+* energy + gradient and the Hessian assembly at the final state (medians of 5): H/(E+g) is
+  the upper triangle as assembled (what Newton and the factorizations take), Hf/(E+g) the
+  full symmetric CSR matrix built from it (``Evaluation.hessian``),
 
 and print one row per run: status, max force, |stress|, negative modes, T1/T2, relaxation time
 and its ratio to the bare factorization, the moduli-stage ratio, the assembly ratio, the
@@ -55,15 +57,18 @@ def one(n, seed, p0):
     asm = model.assembler
     Y = state.corners() if hasattr(state, "corners") else state.corner_positions()
     ev = asm.evaluate(Y, order=2, mixed=False)
-    ts1, ts2 = [], []
+    ts1, ts2, ts3 = [], [], []
     for _ in range(5):
         t = time.perf_counter()
         asm.evaluate(Y, order=1, mixed=False)
         ts1.append(time.perf_counter() - t)
         t = time.perf_counter()
-        asm.evaluate(Y, order=2, mixed=False)
+        e2 = asm.evaluate(Y, order=2, mixed=False)  # the upper triangle: what Newton factorizes
         ts2.append(time.perf_counter() - t)
+        e2.hessian  # noqa: B018 - the full symmetric CSR matrix, built on first access
+        ts3.append(time.perf_counter() - t)
     out["energy_gradient"], out["hessian"] = statistics.median(ts1), statistics.median(ts2)
+    out["hessian_full"] = statistics.median(ts3)
     H = linalg.constrain(ev.hessian, [0, 1], linalg.diag_scale(ev.hessian))
     A = linalg.add_diagonal(H, 1e-8 * linalg.diag_scale(H))
     tf = []
@@ -102,7 +107,7 @@ def main(argv=None):
     rows = []
     head = (f"{'N':>7} {'seed':>4} {'p0':>4} {'status':>13} {'max f':>8} {'|σ|':>8} {'neg':>3} "
             f"{'T1':>6} {'T2':>3} {'relax s':>8} {'fact s':>7} {'relax/f':>7} {'mod/f':>6} "
-            f"{'H/(E+g)':>7} {'MiB':>6}")
+            f"{'H/(E+g)':>7} {'Hf/(E+g)':>8} {'MiB':>6}")
     lines = [head, "-" * len(head)]
     print(head, flush=True)
     for n, s, p0 in cases:
@@ -117,7 +122,8 @@ def main(argv=None):
                 f"{r['stress']:8.1e} {str(r['n_negative']):>3} {r['n_t1']:>6} {r['n_t2']:>3} "
                 f"{r['relax']:8.1f} {r['factorization']:7.3f} "
                 f"{r['relax'] / r['factorization']:7.1f} {r['moduli'] / r['factorization']:6.2f} "
-                f"{r['hessian'] / r['energy_gradient']:7.2f} {r['peak_mib']:6.0f}")
+                f"{r['hessian'] / r['energy_gradient']:7.2f} "
+                f"{r['hessian_full'] / r['energy_gradient']:8.2f} {r['peak_mib']:6.0f}")
         lines.append(line)
         lines.append(f"{'':>13} profile [s] {r['timings']}  counters {r['counters']}")
         print(line, flush=True)

@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError, SolverError
-from .sparse import (UpperMap, add_diagonal, full_from_upper,
+from .sparse import (SymmetricUpper, UpperMap, add_diagonal, full_from_upper,
                      upper_diagonal_positions)
 
 log = logging.getLogger(__name__)
@@ -357,6 +357,8 @@ class Factorizer:
         ``upper``, ``A`` is the sorted upper triangle of the matrix, CSR); raises
         ``numpy.linalg.LinAlgError`` when the backend finds it singular. PARDISO takes the
         shift on the upper triangle it extracts or is given (no shifted full copy)."""
+        if isinstance(A, SymmetricUpper):
+            A, upper = A.U, True
         try:
             if self.backend == "pardiso":
                 if self._handle is None:

@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from ..tolerances import SOLVE_RTOL, ZERO_TOL
 from .modes import ModeCount, count_modes
 from .pinv import SolveReport, pinv_solve
-from .sparse import diag_scale
+from .sparse import SymmetricUpper, diag_scale
 
 
 def constrain(H, fixed, diag, rows=None):
@@ -31,7 +31,10 @@ def constrain(H, fixed, diag, rows=None):
 
     Memory: one copy of the data and one boolean per entry (no row index per entry: at
     10⁶ cells that was 0.8 GB on top of the factorization). ``rows`` is accepted for
-    backward compatibility and ignored."""
+    backward compatibility and ignored. A :class:`~polymech.linalg.sparse.SymmetricUpper`
+    is constrained as its upper triangle (and stays one)."""
+    if isinstance(H, SymmetricUpper):
+        return SymmetricUpper(constrain(H.U, fixed, diag))
     n = H.shape[0]
     mask = np.zeros(n, dtype=bool)
     mask[fixed] = True

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from ..tolerances import ZERO_TOL
 from .backends import Factorization, Factorizer
-from .sparse import diag_scale
+from .sparse import SymmetricUpper, diag_scale
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +79,8 @@ def count_modes(H, zero_tol=ZERO_TOL, backend="auto", need_zero=True, scale=None
     t0 = time.perf_counter()
     n = H.shape[0]
     tau = zero_tol * (diag_scale(H) if scale is None else max(float(scale), 1e-300))
-    H = sp.csr_matrix(H)
+    if not isinstance(H, SymmetricUpper):
+        H = sp.csr_matrix(H)
     fz = backend if isinstance(backend, Factorizer) else Factorizer(backend)
     nf = 0
     if need_zero:

@@ -126,3 +126,41 @@ def full_from_upper(U):
     A = (sp.csr_matrix(U) + L).tocsr()
     A.sort_indices()
     return A
+
+
+class SymmetricUpper:
+    """A symmetric sparse matrix kept as its upper triangle (diagonal included): the form the
+    assembly produces and the factorizations take, at half the memory of the full CSR
+    matrix. Supports what the solvers use — ``shape``, ``nnz``, :meth:`diagonal`, products
+    ``A @ x`` (:func:`sym_matvec`), :meth:`toarray` — and :func:`~polymech.linalg.constrain`
+    and :meth:`~polymech.linalg.Factorizer.factorize` take it as it is.
+
+    Parameters
+    ----------
+    U : CSR matrix (n, n)
+        Sorted upper triangle.
+    """
+
+    def __init__(self, U):
+        self.U = U
+        self.shape = U.shape
+
+    @property
+    def nnz(self) -> int:
+        """Stored entries of the upper triangle."""
+        return self.U.nnz
+
+    def diagonal(self) -> np.ndarray:
+        """The diagonal, (n,)."""
+        return self.U.diagonal()
+
+    def __matmul__(self, x):
+        return sym_matvec(self.U, x)
+
+    def tocsr(self):
+        """The full symmetric CSR matrix."""
+        return full_from_upper(self.U)
+
+    def toarray(self) -> np.ndarray:
+        """The full matrix, dense (n, n)."""
+        return self.tocsr().toarray()

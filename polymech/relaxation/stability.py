@@ -56,7 +56,7 @@ def check(state, ev, fz, zero_tol) -> Stability:
     """Stability of ``state`` (its mesh) from the evaluation ``ev`` (order 2, mixed)."""
     t0 = time.perf_counter()
     mesh = state.mesh
-    H = ev.hessian
+    H = linalg.SymmetricUpper(ev.hessian_upper)  # no full copy of the matrix is made
     scale = linalg.eigenvalue_scale(H, ev.d2E_de2, mesh.n_vertices,
                                     float(np.mean(mesh.edge_lengths())))
     xi_zero = 1e-12 * np.sqrt(scale * max(float(np.abs(ev.d2E_de2).max()), 1e-300)
