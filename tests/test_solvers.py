@@ -104,3 +104,27 @@ def test_shifted_factorization_equals_the_shifted_matrix(backend):
             assert F.inertia[1] == int((w + c < 0).sum())
     if backend == "pardiso":
         assert fz.n_analyses == 1 and fz.n_factorizations == 3
+
+
+def test_upper_triangle_is_the_assembled_form_and_equals_the_full_matrix():
+    """The assembly's upper triangle (Evaluation.hessian_upper) is exactly the upper part
+    of the full Hessian built from it; SymmetricUpper products, constraint and
+    factorization equal those of the full matrix."""
+    mesh = pm.generate.voronoi(80, seed=5)
+    model = pm.Model.vertex_model(mesh, 3.6, 0.7)
+    ev = model.evaluate(mesh)
+    H, U = ev.hessian, ev.hessian_upper
+    np.testing.assert_array_equal(sp.triu(H).toarray(), U.toarray())
+    np.testing.assert_array_equal(H.toarray(), H.toarray().T)
+    S = solvers.SymmetricUpper(U)
+    x = np.random.default_rng(1).standard_normal((H.shape[0], 2))
+    np.testing.assert_allclose(S @ x, H @ x, rtol=1e-13, atol=1e-12)
+    np.testing.assert_array_equal(S.toarray(), H.toarray())
+    Sc = solvers.constrain(S, [0, 1], 2.5)
+    Hc = solvers.constrain(H, [0, 1], 2.5)
+    np.testing.assert_array_equal(Sc.toarray(), Hc.toarray())
+    for backend in [b for b in BACKENDS if b != "dense"]:
+        F = solvers.Factorizer(backend).factorize(Sc, shift=0.1)
+        y = F.solve(x[:, 0])
+        A = Hc.toarray() + 0.1 * np.eye(H.shape[0])
+        assert np.abs(A @ y - x[:, 0]).max() < 1e-9 * np.abs(A).max() * np.abs(y).max()
