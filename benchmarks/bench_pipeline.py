@@ -9,7 +9,10 @@ Stages: generation; the first assembly (it builds the CSR pattern); energy + gra
 Hessian assembly (medians of ``--repeat``); the ground state (vertices and box relax: Newton;
 the hexagonal start needs only the box and a few steps); one bare factorization of the final
 pinned Hessian (fresh analysis + numeric); the moduli stage after the relaxation (it reuses
-the relaxation's final factorization). α is fitted over the sizes run.
+the relaxation's final factorization). α is fitted over the sizes run. Peak memory (max RSS)
+is recorded after the relaxation, after the moduli (the user's job: the 16 GiB target) and
+after the benchmark's own extra factorization. "hessian" is the upper triangle as assembled
+(what Newton and the factorizations take; ``Evaluation.hessian`` builds the full matrix).
 """
 
 import argparse
