@@ -18,15 +18,18 @@ and :math:`\mathbf X_k` the current unwrapped corner, so with the local derivati
 (F is linear in e, so there is no ∂²y/∂e² term.) Every element is translation invariant, so
 :math:`\mathbf X` is centred per element before use.
 
-The sparsity pattern is computed once per topology: every local entry of the upper triangle
-of an element's block (the packed layout of :class:`~polymech.energy.base.Local`) knows its
-slot in the upper triangle of the CSR data array (cached with the DOF map per block), each
-evaluation refills it with one ``bincount`` per group of blocks, and one gather through the
-mirror map (every entry below the diagonal reads the slot of its transpose) fills the rest —
-the matrix is exactly symmetric by construction. The local derivatives come from the terms through a
-:class:`~polymech.energy.base.Local` accumulator over a :class:`~polymech.geometry.Block`
-(geometry shared by the terms). Blocks are processed in chunks so memory stays bounded on
-large meshes.
+The Hessian is assembled as its upper triangle (row ≤ column, diagonal included), the form
+the factorizations take: its sparsity pattern is computed once per topology, every entry of
+the upper triangle of an element's block (the packed layout of
+:class:`~polymech.energy.base.Local`) knows its slot in that pattern (cached with the DOF map
+per block), and each evaluation refills the data with one ``bincount`` per group of blocks.
+The full symmetric matrix (:attr:`Evaluation.hessian`) is built from it on first access —
+every entry reads its own slot or, below the diagonal, its transpose's — so it is exactly
+symmetric by construction, and the relaxation never builds it (Newton, the stability check
+and the moduli work on the triangle: :class:`~polymech.linalg.sparse.SymmetricUpper`). The
+local derivatives come from the terms through a :class:`~polymech.energy.base.Local`
+accumulator over a :class:`~polymech.geometry.Block` (geometry shared by the terms). Blocks
+are processed in chunks so memory stays bounded on large meshes.
 """
 
 from __future__ import annotations
@@ -289,7 +292,7 @@ class Assembler:
     def _chunk_doubles(self, s, lo, hi):
         """Flat positions (in :meth:`_chunk_slots` order) of off-diagonal local entries
         that land on a diagonal DOF pair: a cell visiting one vertex twice (tiny periodic
-        boxes); the mirror map gives each of them once, so they are scattered once more."""
+        boxes); the upper triangle receives each of them once, so they are scattered once more."""
         lay = packed_layout(s.m)
         i, a = (lay.iu // 2)[:, None], (lay.iu % 2)[:, None]
         j, b = (lay.ju // 2)[:, None], (lay.ju % 2)[:, None]

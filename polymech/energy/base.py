@@ -51,7 +51,7 @@ class Local:
         self.gradient = np.zeros((n, m, 2)) if order >= 1 else None
         self._vecs, self._coefs, self._templates, self._dense = [], [], [], None
         self._D = self._U = None
-        self._soa = None
+        self._packed = None
 
     def add_rank1(self, coef, vec):
         """Hessian += coef · vec vecᵀ; ``coef`` (n,), ``vec`` (n, m, 2)."""
@@ -111,15 +111,16 @@ class Local:
         ``[off(I) + J − I, c]`` = ∂²E_c/∂x_I ∂x_J for I ≤ J, x = (r_0x, r_0y, r_1x, …)
         (:func:`packed_layout`). Written into ``out`` (a flat float64 array of P·n
         entries) when given. Half the entries of the full blocks: the assembly scatters
-        each pair once and mirrors the sparse matrix (:mod:`polymech.assembly`)."""
+        each pair once, into the upper triangle of the sparse matrix
+        (:mod:`polymech.assembly`)."""
         n, m = self.n, self.m
         lay = packed_layout(m)
         M, P = 2 * m, lay.P
-        if self._soa is not None:
+        if self._packed is not None:
             if out is None:
-                return self._soa
+                return self._packed
             h = out.reshape(P, n)
-            h[...] = self._soa
+            h[...] = self._packed
             return h
         h = np.empty((P, n)) if out is None else out.reshape(P, n)
         off = lay.off
@@ -144,7 +145,7 @@ class Local:
             h[lay.band_target] += band
         if self._dense is not None:
             h += self._dense.reshape(n, M, M)[:, lay.iu, lay.ju].T
-        self._soa = h
+        self._packed = h
         return h
 
     def full(self) -> np.ndarray:
