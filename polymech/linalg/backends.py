@@ -193,7 +193,8 @@ class _PardisoHandle:
                     self.udiag = (A.indices, upper_diagonal_positions(A))
                 pos = self.udiag[1]
                 if pos is None:
-                    U = UpperMap(full_from_upper(A))(full_from_upper(A), shift)
+                    full = full_from_upper(A)  # a diagonal entry is missing: new pattern
+                    U = UpperMap(full)(full, shift)
                 else:
                     data = A.data.copy()
                     data[pos] += shift
