@@ -151,12 +151,16 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     touched_cells, touched_verts = set(), set()
     records = []
     lengths = np.broadcast_to(np.asarray(new_length, dtype=float), (len(edges),))
+    # corner means of the cells as they are: a swap only reads those of cells no earlier swap
+    # of the batch touched (their corners have not moved)
+    centroids = (np.add.reduceat(mesh.corner_positions(), mesh.offsets[:-1], axis=0)
+                 / np.diff(mesh.offsets)[:, None])
     for i, new_len in zip(edges, lengths):
         a, b, P, Q, R, S = _swap_frame(topo, i)
         group = {P, Q, R, S} - {-1}
         if group & touched_cells or {a, b} & touched_verts:
             continue
-        rec = _swap(cells, verts, box, a, b, P, Q, R, S, float(new_len))
+        rec = _swap(cells, verts, box, a, b, P, Q, R, S, float(new_len), centroids)
         if rec is None:
             continue
         touched_cells |= group
@@ -288,8 +292,8 @@ class _LazyCells:
         if c not in self.edited:
             m = self.mesh
             lo, hi = m.offsets[c], m.offsets[c + 1]
-            self.edited[c] = [(int(v), tuple(int(x) for x in im))
-                              for v, im in zip(m.indices[lo:hi], m.images[lo:hi])]
+            self.edited[c] = list(zip(m.indices[lo:hi].tolist(),
+                                      map(tuple, m.images[lo:hi].tolist())))
         return self.edited[c]
 
     def rebuild(self, drop=()):
@@ -328,7 +332,7 @@ def _find(cell, v):
                     "topology around a T1/T2)")
 
 
-def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
+def _swap(cells, verts, box, a, b, P, Q, R, S, new_length, centroids):
     cP, cR = cells[P], cells[R]
     cQ = cells[Q] if Q >= 0 else None  # None: the outside (a boundary swap)
     cS = cells[S] if S >= 0 else None
@@ -349,8 +353,8 @@ def _swap(cells, verts, box, a, b, P, Q, R, S, new_length):
         sQ = np.array(cQ[_find(cQ, a)][1]) - na_P
         # the new edge separates R and S and joins P's side to Q's: it runs along the line
         # from Q's centre to P's (perpendicular to the old edge in a regular tiling)
-        cPc = np.mean([verts[v] + np.array(im) @ box for v, im in cP], axis=0)
-        cQc = np.mean([verts[v] + np.array(im) @ box for v, im in cQ], axis=0) - sQ @ box
+        cPc = centroids[P]  # corner means in each cell's own frame
+        cQc = centroids[Q] - sQ @ box
         n = cPc - cQc
         nn = float(np.hypot(*n))
         n = n / nn if nn > 0 and n @ perp > 0.1 * nn else perp
