@@ -48,7 +48,9 @@ def test_quiet_and_json(mesh):
 
 
 def test_ctrl_c_keeps_nothing_half_written(tmp_path):
-    assert main(["generate", "voronoi", "--cells", "3000", "--seed", "1", "-o",
+    # 10^4 cells: a relaxation of ~40 s, well beyond the interrupt at 4 s (3000 cells
+    # relaxed in about 4 s once assembly and T1 batches got faster, and the run finished first)
+    assert main(["generate", "voronoi", "--cells", "10000", "--seed", "1", "-o",
                  str(tmp_path / "big.vtu")]) == 0
     proc = subprocess.Popen([sys.executable, "-m", "polymech.cli", "moduli", "big.vtu", "--p0",
                              "3.5", "--r", "1", "-o", "out.h5", "-q"], cwd=tmp_path,
