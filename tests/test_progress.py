@@ -54,7 +54,10 @@ def test_ctrl_c_keeps_nothing_half_written(tmp_path):
                  str(tmp_path / "big.vtu")]) == 0
     proc = subprocess.Popen([sys.executable, "-m", "polymech.cli", "moduli", "big.vtu", "--p0",
                              "3.5", "--r", "1", "-o", "out.h5", "-q"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # Ctrl-C as at a terminal, even where the test runner was started
+                            # in the background (which ignores SIGINT, and children inherit it)
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(4.0)
     assert proc.poll() is None, "finished before the interrupt"
     proc.send_signal(signal.SIGINT)
