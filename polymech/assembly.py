@@ -278,8 +278,7 @@ class Assembler:
         (I, J), I ≤ J, of an element couples DOFs d_I and d_J and goes to the upper slot of
         (min, max)."""
         lay = packed_layout(s.m)
-        i, a = lay.iu // 2, (lay.iu % 2)[:, None]
-        j, b = lay.ju // 2, (lay.ju % 2)[:, None]
+        i, j, a, b = lay.i, lay.j, lay.a[:, None], lay.b[:, None]
         verts = s.verts[lo:hi].T  # (m, n)
         base = np.moveaxis(s.pairs[lo:hi], 0, -1)[i, j].astype(np.int64)  # (P, n)
         vi, vj = verts[i], verts[j]
@@ -294,10 +293,9 @@ class Assembler:
         that land on a diagonal DOF pair: a cell visiting one vertex twice (tiny periodic
         boxes); the upper triangle receives each of them once, so they are scattered once more."""
         lay = packed_layout(s.m)
-        i, a = (lay.iu // 2)[:, None], (lay.iu % 2)[:, None]
-        j, b = (lay.ju // 2)[:, None], (lay.ju % 2)[:, None]
         verts = s.verts[lo:hi].T
-        same = (verts[i[:, 0]] == verts[j[:, 0]]) & (a == b) & (i != j)
+        same = ((verts[lay.i] == verts[lay.j])
+                & ((lay.a == lay.b) & (lay.i != lay.j))[:, None])
         return np.flatnonzero(same.ravel())
 
     def _groups(self):

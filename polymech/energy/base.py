@@ -184,6 +184,9 @@ class PackedLayout:
         M = 2 * m
         self.P = M * (M + 1) // 2
         self.iu, self.ju = np.triu_indices(M)
+        #: corner and coordinate of each packed entry's row (i, a) and column (j, b)
+        self.i, self.a = self.iu // 2, self.iu % 2
+        self.j, self.b = self.ju // 2, self.ju % 2
         self.off = np.array([i * M - i * (i - 1) // 2 for i in range(M)])
         pk = np.empty((M, M), dtype=np.int64)
         pk[self.iu, self.ju] = np.arange(self.P)
