@@ -39,7 +39,14 @@ ROT = np.array([[0.0, 1.0], [-1.0, 0.0]])
 
 def centred(Y):
     """Corners minus their mean, (n, k, 2)."""
-    return Y - Y.mean(axis=-2, keepdims=True)
+    k = Y.shape[-2]
+    if k == 0 or Y.ndim != 3:
+        return Y - Y.mean(axis=-2, keepdims=True)
+    s = Y[:, 0].copy()  # summed slice by slice: a reduction over the short middle axis of
+    for i in range(1, k):  # an (n, k, 2) array costs twice as much in numpy
+        s += Y[:, i]
+    s *= 1.0 / k
+    return Y - s[:, None]
 
 
 def _cross(a, b):

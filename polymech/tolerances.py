@@ -56,10 +56,23 @@ T2_AREA = 1e-3
 NEWTON_MU0 = 1e-3
 #: Newton: a trial step is accepted when actual / predicted energy decrease exceeds this
 NEWTON_ACCEPT = 1e-4
+#: Newton: a step whose actual / predicted decrease is within this of 1 divides the damping by
+#: 10 (the quadratic model is exact there; the usual ÷3 at most left the last iterations of a
+#: Voronoi relaxation converging linearly, ~10× per iteration instead of quadratically)
+NEWTON_EXACT = 0.05
+#: Newton: T1s deferred to convergence (edges above a quarter of the threshold) are done once
+#: the max force is below this × the force scale, not after the final polish: the swap throws
+#: the state back to forces ~1e-1 anyway (measured: 3–4 iterations saved per deferred batch)
+DEFER_FORCE = 1e-6
 #: hand over from the first-order (FIRE) phase to Newton when the max force is below this ×
 #: the force scale of the start and no T1 happened in the last ``FIRE_QUIET`` iterations
 FIRE_HANDOVER = 1e-2
 FIRE_QUIET = 50
+#: Newton hands back to FIRE when its max force, still above the handover force, has not
+#: halved in this many iterations (after a T1 batch far from the basin Newton's steps are
+#: damped gradient steps at ~10× the cost of a FIRE step: measured 20 such iterations on a
+#: 10⁴-cell Voronoi tissue)
+NEWTON_SLOW = 5
 
 # ---------------------------------------------------------------- finite strain
 #: the seed's strain amplitude

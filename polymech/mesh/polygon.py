@@ -132,7 +132,7 @@ class PolygonMesh:
         if y is None:
             y = self.vertices[self.indices]
             if self.periodic:
-                y += self.topology.images_float @ self.box
+                y += self.topology.image_shift(self.box)
             y.flags.writeable = False
             self._cache["corners"] = y
         return y
@@ -175,13 +175,23 @@ class PolygonMesh:
             out[b.cells] = kernel(y[b.pos])
         return out
 
+    def edge_vectors(self) -> np.ndarray:
+        """Every unique edge as the vector from its first vertex to its second (unwrapped),
+        (E, 2) (read-only; computed once per mesh)."""
+        d = self._cache.get("edge_vectors")
+        if d is None:
+            y = self.corner_positions()
+            p = self.topology.edges.pos
+            d = y[p[:, 1]] - y[p[:, 0]]
+            d.flags.writeable = False
+            self._cache["edge_vectors"] = d
+        return d
+
     def edge_lengths(self) -> np.ndarray:
         """Length of every unique edge, (E,) (read-only; computed once per mesh)."""
         L = self._cache.get("edge_lengths")
         if L is None:
-            y = self.corner_positions()
-            p = self.topology.edges.pos
-            d = y[p[:, 1]] - y[p[:, 0]]
+            d = self.edge_vectors()
             L = np.hypot(d[:, 0], d[:, 1])
             L.flags.writeable = False
             self._cache["edge_lengths"] = L

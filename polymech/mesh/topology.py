@@ -110,6 +110,19 @@ class Topology:
         """The corner images as floats, (nnz, 2) (for ``images @ box``)."""
         return self.images.astype(np.float64)
 
+    def image_shift(self, box) -> np.ndarray:
+        """``images @ box``, (nnz, 2) (read-only): the offset of every corner from its vertex;
+        kept for the last box asked (a relaxation moves the vertices far more often than the
+        box)."""
+        key = box.tobytes()
+        hit = self.__dict__.get("_image_shift")
+        if hit is None or hit[0] != key:
+            shift = self.images_float @ box
+            shift.flags.writeable = False
+            hit = (key, shift)
+            self.__dict__["_image_shift"] = hit
+        return hit[1]
+
     @cached_property
     def vertex_edges(self) -> tuple[np.ndarray, np.ndarray]:
         """CSR (starts (V,), edge ids sorted by vertex) of the edges at each vertex: per-vertex

@@ -4,7 +4,8 @@ r"""Ground states: :func:`relax` composes the phases of a relaxation.
    T2 checks every few steps, until the topology has settled.
 2. **Newton** (:mod:`~polymech.relaxation.newton`) at a fixed topology, reusing the factorization's
    symbolic analysis; a T1/T2 that becomes due ends the phase, the driver applies the batch and
-   Newton resumes (after a large batch, FIRE first). A stall falls back to FIRE.
+   Newton resumes (after a large batch, FIRE first). A stall, or slow progress far from the
+   basin, falls back to FIRE.
 3. **Stability** (:mod:`~polymech.relaxation.stability`): the converged state's pinned Hessian and
    box Schur complement; a negative mode is left by a line search along it
    (:mod:`~polymech.relaxation.escape`) and Newton resumes. The check is kept in the result: the
@@ -39,8 +40,10 @@ log = logging.getLogger(__name__)
 
 #: a topology batch touching more than this fraction of the cells sends Newton back to FIRE
 BIG_BATCH = 0.005
-#: FIRE steps of a fallback (Newton stalled, or after a big topology batch)
+#: FIRE steps of a fallback (Newton stalled or slow, or after a big topology batch)
 FALLBACK_STEPS = 2000
+#: fallbacks to FIRE after big batches or slow Newton progress, at most (then Newton goes on)
+MAX_FALLBACKS = 10
 
 
 def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult:
@@ -90,7 +93,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                 break
             phase = "newton"
             continue
-        out = newton(state, ctx)
+        out = newton(state, ctx, slow_exit=ctx.n_fallbacks < MAX_FALLBACKS)
         state, last_ev = out.state, out.evaluation
         if out.kind == "topology":
             n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
@@ -108,7 +111,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             ctx.fold_counts.clear()
             ctx.set_tolerances(state.model, state.mesh)
             batch = ctx.tlog.n_t1 + ctx.tlog.n_t2 - n_before
-            if batch > BIG_BATCH * state.mesh.n_cells and ctx.n_fallbacks < 10:
+            if batch > BIG_BATCH * state.mesh.n_cells and ctx.n_fallbacks < MAX_FALLBACKS:
                 ctx.n_fallbacks += 1
                 phase, fire_budget = "fire", FALLBACK_STEPS
             continue
@@ -119,6 +122,10 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             status = Status.NOT_CONVERGED
             message = f"no convergence in {opts.max_iter} Newton iterations"
             break
+        if out.kind == "slow":
+            ctx.n_fallbacks += 1
+            phase, fire_budget = "fire", FALLBACK_STEPS
+            continue
         if out.kind == "stalled":
             if ctx.n_fallbacks < 3:
                 ctx.n_fallbacks += 1

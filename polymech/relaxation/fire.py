@@ -149,35 +149,29 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             if nf > 0:
                 v = (1 - alpha) * v + alpha * (nv / nf) * f
         du = dt * sv * v
-        Y = state.corners()
-        topo = state.mesh.topology
-        ep = topo.edges.pos
-        d_old = Y[ep[:, 1]] - Y[ep[:, 0]]
-        L_old = np.hypot(d_old[:, 0], d_old[:, 1])
-        starts, vedges = topo.vertex_edges
+        mesh = state.mesh
+        starts, vedges = mesh.topology.vertex_edges
+        d_old, L_old = mesh.edge_vectors(), mesh.edge_lengths()  # cached: last step's trial
         lmin = np.minimum.reduceat(L_old[vedges], starts)
         cap = np.minimum(LOCAL_MOVE * lmin, MAX_MOVE * ctx.L_ref)
         dn = np.hypot(du[:, 0], du[:, 1])
         over = dn > cap
         if over.any():
             du[over] *= (cap[over] / dn[over])[:, None]
-        Yn = Y + du[state.mesh.indices]
-        d_new = Yn[ep[:, 1]] - Yn[ep[:, 0]]
-        bad = bool(((d_old * d_new).sum(axis=1) <= 0).any()
-                   or (state.mesh.cell_areas(Yn) <= 0).any())
-        L_new = np.hypot(d_new[:, 0], d_new[:, 1])
+        trial = mesh.with_geometry(mesh.vertices + du)  # its edges and areas are cached
+        d_new, L_new = trial.edge_vectors(), trial.edge_lengths()
+        bad = bool(((d_old * d_new).sum(axis=1) <= 0).any() or (trial.cell_areas() <= 0).any())
         urgent = bool(L_new.min() < topology.URGENT * thr)
         if not bad and L_new.min() < VANISHING * ctx.L_ref and not (
-                changes_on and topology.pending(state.moved(
-                    state.mesh.with_geometry(state.mesh.vertices + du)), opts)):
+                changes_on and topology.pending(state.moved(trial), opts)):
             # an edge vanishing where no T1 can take it: the phase cannot go on (the driver
             # and Newton diagnose the singular state)
-            state = state.moved(state.mesh.with_geometry(state.mesh.vertices + du))
+            state = state.moved(trial)
             out = Outcome("vanishing", state, ctx.evaluate(state, 1))
             break
         due = (it + 1) % opts.check_interval == 0 or bad or urgent
         if not bad:
-            state = state.moved(state.mesh.with_geometry(state.mesh.vertices + du))
+            state = state.moved(trial)
             quiet += 1
         if due:
             coll = ctx.collapsed(state)

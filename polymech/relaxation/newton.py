@@ -19,11 +19,13 @@ still above a quarter of the threshold are deferred to convergence, so that each
 analysis serves more iterations and each batch holds more swaps; an edge whose turning over
 inside a cell keeps refusing the steps is swapped whatever its length — geometrically the
 T1 has happened), ``collapsed``,
-``stalled`` (no acceptable step: the driver falls back to FIRE) or ``budget``.
+``stalled`` (no acceptable step: the driver falls back to FIRE), ``slow`` (far from the
+basin, the max force not halving: FIRE is cheaper there) or ``budget``.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 
@@ -31,10 +33,13 @@ import numpy as np
 
 from .. import linalg
 from ..mesh.validate import self_intersections
-from ..tolerances import NEWTON_ACCEPT, NEWTON_MU0, STEP_WAIVER
+from ..tolerances import (DEFER_FORCE, FIRE_HANDOVER, NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0,
+                          NEWTON_SLOW, STEP_WAIVER)
 from . import topology
 from .escape import line_search, lowest_vertex_mode
 from .state import Step
+
+log = logging.getLogger(__name__)
 
 #: a Newton trial refused this many times because the same edge would turn over inside a
 #: cell (the sides before and after it crossing) ends the phase with that edge swapped (T1)
@@ -65,10 +70,14 @@ class Outcome:
     cells: np.ndarray | None = None
 
 
-def newton(state, ctx) -> Outcome:
+def newton(state, ctx, slow_exit=True) -> Outcome:
     """Run damped Newton on ``state`` until converged, a topology change is due, collapse,
-    a stall or the iteration budget (``ctx.opts.max_iter`` Newton iterations in all)."""
+    a stall, slow progress far from the basin (``slow_exit``: the max force above the FIRE
+    handover force and not halved in ``NEWTON_SLOW`` iterations) or the iteration budget
+    (``ctx.opts.max_iter`` Newton iterations in all)."""
     opts = ctx.opts
+    best_f, since_best = np.inf, 0
+    f_far = FIRE_HANDOVER * ctx.force_scale
     mu, nu = NEWTON_MU0, 2.0
     polish_left, last_metric, last_step = opts.polish_steps, None, np.inf
     indefinite_streak = 0
@@ -79,6 +88,12 @@ def newton(state, ctx) -> Outcome:
         ev = ctx.evaluate(state, 2)
         maxf, smax, _ = ctx.metrics(state, ev)
         ctx.record("newton", state, ev.energy, maxf, smax)
+        if maxf < 0.5 * best_f:
+            best_f, since_best = maxf, 0
+        else:
+            since_best += 1
+        if slow_exit and since_best >= NEWTON_SLOW and maxf > f_far:
+            return Outcome("slow", state, ev)
         coll = ctx.collapsed(state)
         if len(coll) or ((opts.t1 or opts.t2) and topology.pending(state, opts, urgent=True)):
             return Outcome("topology" if not len(coll) else "collapsed", state, ev, coll)
@@ -87,6 +102,9 @@ def newton(state, ctx) -> Outcome:
         if opts.t1 and turning:
             ctx.fold_counts.clear()
             ctx.forced_t1 = turning
+            return Outcome("topology", state, ev)
+        if ((opts.t1 or opts.t2) and maxf <= DEFER_FORCE * ctx.force_scale
+                and topology.pending(state, opts)):  # the deferred ones, before any polish
             return Outcome("topology", state, ev)
         metric = max(maxf, smax)
         met = maxf <= ctx.ftol and smax <= ctx.stol and (
@@ -156,6 +174,8 @@ def _damped_step(state, ev, ctx, mu, nu):
         if ctx.n_newton == 0 and attempt == 0 and F is not None and F.inertia is not None:
             ctx.n_neg_start = F.inertia[1]  # below −μ0 h̄: the start is unstable (a saddle)
         if F is None or (F.inertia is not None and F.inertia[1] > 0):
+            log.debug("mu %.3g: %s negative eigenvalue(s)", mu,
+                      "?" if F is None else F.inertia[1])
             mu *= 8.0
             raised = True
             continue
@@ -197,8 +217,11 @@ def _damped_step(state, ev, ctx, mu, nu):
         actual = -state.assembler.energy_change(Y, dY)
         ctx.timings["line_search"] += time.perf_counter() - t0
         rho = actual / pred
+        log.debug("mu %.3g: rho %.4f, step %.3g", mu, rho, step.size(ctx.L_ref))
         if rho > NEWTON_ACCEPT:
-            mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-12)
+            shrink = (0.1 if abs(rho - 1.0) < NEWTON_EXACT
+                      else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3))
+            mu = max(mu * shrink, 1e-12)
             return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
         mu *= nu
         nu *= 2.0
