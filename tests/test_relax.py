@@ -80,3 +80,49 @@ def test_fire_phase_alone_reaches_the_minimum_basin():
     assert out.kind == "handover" and np.abs(ev.gradient).max() < 1e-7
     np.testing.assert_allclose(out.state.mesh.cell_areas(), far.area() / far.n_cells, rtol=1e-6)
     np.testing.assert_allclose(out.state.mesh.box, far.box)
+
+
+def test_newton_damping_vanishes_where_the_quadratic_model_is_exact():
+    """From 1e-2 mean edge lengths off a relaxed Voronoi minimum Newton's last decades are
+    quadratic: the max force goes from 1e-3 to below 1e-11 in at most 4 iterations (with the
+    damping divided by 3 at most per step it took 9: linear convergence)."""
+    mesh = pm.generate.voronoi(200, seed=2)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+    r = pm.relax(model, mesh)
+    assert r.status == "ok", r.message
+    m = r.mesh
+    L = float(np.mean(m.edge_lengths()))
+    rng = np.random.default_rng(2)
+    near = m.with_geometry(m.vertices + 1e-2 * L * rng.standard_normal(m.vertices.shape))
+    r2 = pm.relax(r.model, near, first_order="none")
+    assert r2.status == "ok" and r2.n_t1 == 0 and r2.n_fire == 0, r2.message
+    f = [h[2] for h in r2.history if h[0] == "newton"]
+    i = next(k for k, x in enumerate(f) if x < 1e-3)
+    j = next(k for k, x in enumerate(f) if x < 1e-11)
+    assert j - i <= 4, f
+
+
+def test_slow_newton_far_from_the_basin_hands_back_to_fire():
+    """From a Voronoi start (forces ~5) damped Newton creeps; after NEWTON_SLOW iterations
+    without halving the max force the phase ends ``slow`` (the driver then runs FIRE);
+    without that exit it goes on (and here stalls or runs out of budget)."""
+    from polymech.linalg import Factorizer
+    from polymech.relaxation import RelaxOptions
+    from polymech.relaxation.context import Context
+    from polymech.relaxation.newton import newton
+    from polymech.relaxation.state import State
+    from polymech.tolerances import NEWTON_SLOW
+
+    mesh = pm.generate.voronoi(300, seed=1)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+    opts = RelaxOptions(t1=False, t2=False, max_iter=60)
+    ctx = Context(opts, Factorizer(), mesh, model)
+    out = newton(State(model, mesh, True), ctx)
+    assert out.kind == "slow" and ctx.n_newton == NEWTON_SLOW
+    ctx = Context(opts, Factorizer(), mesh, model)
+    out = newton(State(model, mesh, True), ctx, slow_exit=False)
+    assert out.kind in ("stalled", "budget") and ctx.n_newton > NEWTON_SLOW
+    # the whole relaxation, Newton only asked for: FIRE steps come from the fallbacks
+    r = pm.relax(model, mesh, first_order="none")
+    assert r.status == "ok", r.message
+    assert r.n_fire > 0
