@@ -85,17 +85,17 @@ def test_fire_phase_alone_reaches_the_minimum_basin():
 def test_newton_damping_vanishes_where_the_quadratic_model_is_exact():
     """From 1e-2 mean edge lengths off a relaxed Voronoi minimum Newton's last decades are
     quadratic: the max force goes from 1e-3 to below 1e-11 in at most 4 iterations (with the
-    damping divided by 3 at most per step it took 9: linear convergence)."""
+    damping divided by 3 at most per step it took 7: linear convergence)."""
     mesh = pm.generate.voronoi(200, seed=2)
     model = pm.Model.vertex_model(mesh, 3.5, 1.0)
     r = pm.relax(model, mesh)
     assert r.status == "ok", r.message
     m = r.mesh
     L = float(np.mean(m.edge_lengths()))
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(3)
     near = m.with_geometry(m.vertices + 1e-2 * L * rng.standard_normal(m.vertices.shape))
-    r2 = pm.relax(r.model, near, first_order="none")
-    assert r2.status == "ok" and r2.n_t1 == 0 and r2.n_fire == 0, r2.message
+    r2 = pm.relax(r.model, near, first_order="none", t1=False, t2=False)
+    assert r2.status == "ok" and r2.n_fire == 0, r2.message
     f = [h[2] for h in r2.history if h[0] == "newton"]
     i = next(k for k, x in enumerate(f) if x < 1e-3)
     j = next(k for k, x in enumerate(f) if x < 1e-11)

@@ -41,6 +41,9 @@ from .state import Step
 
 log = logging.getLogger(__name__)
 
+#: halvings of a refused damped step tried before the damping is raised
+BACKTRACK = 2
+
 #: a Newton trial refused this many times because the same edge would turn over inside a
 #: cell (the sides before and after it crossing) ends the phase with that edge swapped (T1)
 FOLD_T1 = 3
@@ -79,6 +82,7 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
     best_f, since_best = np.inf, 0
     f_far = FIRE_HANDOVER * ctx.force_scale
     mu, nu = NEWTON_MU0, 2.0
+    mu_floor = 0.0  # 2 × the largest damping found indefinite lately (decays 0.7× a step)
     polish_left, last_metric, last_step = opts.polish_steps, None, np.inf
     indefinite_streak = 0
     step_tol = opts.step_tol * ctx.L_ref
@@ -136,9 +140,13 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 ctx.n_newton += 1
                 continue
         # ------------------------------------------------------------ damped Newton step
-        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu)
+        step, mu, nu, raised = _damped_step(state, ev, ctx, max(mu, mu_floor), nu)
         ctx.n_newton += 1
         indefinite_streak = indefinite_streak + 1 if raised else 0
+        # near the rigidity transition the damped matrix turns indefinite just below the μ
+        # that worked: not decreasing μ below twice the last indefinite one spares a
+        # refused factorization at nearly every iteration
+        mu_floor = max(0.7 * mu_floor, 2.0 * raised)
         if step is None:
             if polishing:  # rounding level reached: go on to the stability check
                 polish_left = 0
@@ -150,7 +158,8 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
 
 def _damped_step(state, ev, ctx, mu, nu):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
-    (None, mu, nu, raised) when no trial was acceptable."""
+    (None, mu, nu, raised) when no trial was acceptable; ``raised`` is the largest μ at which
+    the damped matrix was indefinite (0 when none was)."""
     H = ev.hessian_upper  # the upper triangle: all a factorization takes
     h_bar = linalg.diag_scale(H)
     g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
@@ -163,7 +172,7 @@ def _damped_step(state, ev, ctx, mu, nu):
         D = ev.d2E_de2[np.ix_(md, md)]
         d_bar = max(float(np.abs(np.diag(D)).mean()), 1e-300)
         Xi_b = B[:, 1:]
-    raised = False
+    raised = 0.0
     for attempt in range(60):
         t0 = time.perf_counter()
         try:
@@ -176,8 +185,8 @@ def _damped_step(state, ev, ctx, mu, nu):
         if F is None or (F.inertia is not None and F.inertia[1] > 0):
             log.debug("mu %.3g: %s negative eigenvalue(s)", mu,
                       "?" if F is None else F.inertia[1])
+            raised = max(raised, mu)
             mu *= 8.0
-            raised = True
             continue
         t0 = time.perf_counter()
         PQ = F.solve(B)
@@ -188,8 +197,8 @@ def _damped_step(state, ev, ctx, mu, nu):
             S = D + mu * d_bar * np.eye(nb) - Xi_b.T @ Q
             S = 0.5 * (S + S.T)
             if np.linalg.eigvalsh(S)[0] <= 0:
+                raised = max(raised, mu)
                 mu *= 8.0
-                raised = True
                 continue
             de_m = -np.linalg.solve(S, ge - Xi_b.T @ p)
             du = -(p + Q @ de_m)
@@ -223,6 +232,31 @@ def _damped_step(state, ev, ctx, mu, nu):
                       else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3))
             mu = max(mu * shrink, 1e-12)
             return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
+        t0 = time.perf_counter()
+        half = _backtrack(state, ev, step, Y)
+        ctx.timings["line_search"] += time.perf_counter() - t0
+        if half is not None:  # the direction is good, the length was not: same matrix
+            return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised
         mu *= nu
         nu *= 2.0
     return None, mu, nu, raised
+
+
+def _backtrack(state, ev, step, Y, tries=BACKTRACK):
+    """The damped step halved up to ``tries`` times until its actual energy decrease exceeds
+    ``NEWTON_ACCEPT`` × the predicted one (a quadratic model that fails at full length along
+    soft, strongly anharmonic directions, as near the rigidity transition, still holds at a
+    fraction of it); None when none does. Spares a factorization at a larger damping."""
+    for _ in range(tries):
+        step = step * 0.5
+        pred = -state.quadratic(ev, step)
+        if not (pred > 0):
+            return None
+        dY = state.dcorners(step)
+        if (state.mesh.cell_areas(Y + dY) <= 0).any() or self_intersections(state.mesh, Y + dY):
+            return None
+        actual = -state.assembler.energy_change(Y, dY)
+        log.debug("backtrack: rho %.4f, step %.3g", actual / pred, step.size(1.0))
+        if actual / pred > NEWTON_ACCEPT:
+            return step
+    return None
