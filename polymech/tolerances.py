@@ -60,6 +60,11 @@ NEWTON_ACCEPT = 1e-4
 #: 10 (the quadratic model is exact there; the usual ÷3 at most left the last iterations of a
 #: Voronoi relaxation converging linearly, ~10× per iteration instead of quadratically)
 NEWTON_EXACT = 0.05
+#: Newton: the damping never falls below this (× the mean diagonal): at a degenerate minimum
+#: (translations; the floppy manifold above p*) a smaller one amplifies rounding noise into
+#: steps along the zero modes (seen: 7e-11 rigid drifts and Schur solves that no longer
+#: converge at p0 = 4.6 with the floor at 1e-12)
+NEWTON_MU_MIN = 1e-9
 #: Newton: T1s deferred to convergence (edges above a quarter of the threshold) are done once
 #: the max force is below this × the force scale, not after the final polish: the swap throws
 #: the state back to forces ~1e-1 anyway (measured: 3–4 iterations saved per deferred batch)

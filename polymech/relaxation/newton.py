@@ -34,12 +34,15 @@ import numpy as np
 from .. import linalg
 from ..mesh.validate import self_intersections
 from ..tolerances import (DEFER_FORCE, FIRE_HANDOVER, NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0,
-                          NEWTON_SLOW, STEP_WAIVER)
+                          NEWTON_MU_MIN, NEWTON_SLOW, STEP_WAIVER)
 from . import topology
 from .escape import line_search, lowest_vertex_mode
 from .state import Step
 
 log = logging.getLogger(__name__)
+
+#: the damping falls 10× per exact step only while the max force exceeds this × the tolerance
+FAST_DAMPING_ABOVE = 1e3
 
 #: halvings of a refused damped step tried before the damping is raised
 BACKTRACK = 2
@@ -82,7 +85,6 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
     best_f, since_best = np.inf, 0
     f_far = FIRE_HANDOVER * ctx.force_scale
     mu, nu = NEWTON_MU0, 2.0
-    mu_floor = 0.0  # 2 × the largest damping found indefinite lately (decays 0.7× a step)
     polish_left, last_metric, last_step = opts.polish_steps, None, np.inf
     indefinite_streak = 0
     step_tol = opts.step_tol * ctx.L_ref
@@ -140,13 +142,9 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 ctx.n_newton += 1
                 continue
         # ------------------------------------------------------------ damped Newton step
-        step, mu, nu, raised = _damped_step(state, ev, ctx, max(mu, mu_floor), nu)
+        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu)
         ctx.n_newton += 1
         indefinite_streak = indefinite_streak + 1 if raised else 0
-        # near the rigidity transition the damped matrix turns indefinite just below the μ
-        # that worked: not decreasing μ below twice the last indefinite one spares a
-        # refused factorization at nearly every iteration
-        mu_floor = max(0.7 * mu_floor, 2.0 * raised)
         if step is None:
             if polishing:  # rounding level reached: go on to the stability check
                 polish_left = 0
@@ -161,6 +159,7 @@ def _damped_step(state, ev, ctx, mu, nu):
     (None, mu, nu, raised) when no trial was acceptable; ``raised`` is the largest μ at which
     the damped matrix was indefinite (0 when none was)."""
     H = ev.hessian_upper  # the upper triangle: all a factorization takes
+    maxf = float(np.hypot(ev.gradient[:, 0], ev.gradient[:, 1]).max())
     h_bar = linalg.diag_scale(H)
     g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
     md = state.modes
@@ -205,7 +204,10 @@ def _damped_step(state, ev, ctx, mu, nu):
         else:
             de_m = np.zeros(0)
             du = -p
-        step = Step(du.reshape(-1, 2), state.box_step(de_m))
+        du = du.reshape(-1, 2)
+        du = du - du.mean(axis=0)  # no rigid translation: an exact zero mode of every term,
+        # in which the step is rounding noise amplified by 1/μ (a drift of the whole tissue)
+        step = Step(du, state.box_step(de_m))
         pred = -state.quadratic(ev, step)
         if not (pred > 0) or not np.isfinite(pred):
             mu *= 4.0
@@ -228,12 +230,15 @@ def _damped_step(state, ev, ctx, mu, nu):
         rho = actual / pred
         log.debug("mu %.3g: rho %.4f, step %.3g", mu, rho, step.size(ctx.L_ref))
         if rho > NEWTON_ACCEPT:
-            shrink = (0.1 if abs(rho - 1.0) < NEWTON_EXACT
-                      else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3))
-            mu = max(mu * shrink, 1e-12)
+            # ÷10 where the model is exact and the forces are still far above the tolerance;
+            # near it (degenerate minima, the floppy manifold above p*) the usual ÷3 at most,
+            # so that Newton does not stride along zero modes with a vanishing damping
+            fast = abs(rho - 1.0) < NEWTON_EXACT and maxf > FAST_DAMPING_ABOVE * ctx.ftol
+            shrink = 0.1 if fast else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            mu = max(mu * shrink, NEWTON_MU_MIN)
             return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
         t0 = time.perf_counter()
-        half = _backtrack(state, ev, step, Y)
+        half = _backtrack(state, ev, step, Y) if maxf > FAST_DAMPING_ABOVE * ctx.ftol else None
         ctx.timings["line_search"] += time.perf_counter() - t0
         if half is not None:  # the direction is good, the length was not: same matrix
             return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised
