@@ -122,7 +122,7 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
     ctx = Context(opts, Factorizer(), mesh, model)
     out = newton(State(model, mesh, True), ctx, slow_exit=False)
     assert out.kind in ("stalled", "budget") and ctx.n_newton > NEWTON_SLOW
-    # the whole relaxation, Newton only asked for: FIRE steps come from the fallbacks
-    r = pm.relax(model, mesh, first_order="none")
+    # in a relaxation: FIRE cut short (5 steps), the slow Newton phase hands back to FIRE
+    r = pm.relax(model, mesh, first_order="fire", fire_max_iter=5)
     assert r.status == "ok", r.message
-    assert r.n_fire > 0
+    assert r.n_fire > 5

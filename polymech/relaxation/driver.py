@@ -5,7 +5,7 @@ r"""Ground states: :func:`relax` composes the phases of a relaxation.
 2. **Newton** (:mod:`~polymech.relaxation.newton`) at a fixed topology, reusing the factorization's
    symbolic analysis; a T1/T2 that becomes due ends the phase, the driver applies the batch and
    Newton resumes (after a large batch, FIRE first). A stall, or slow progress far from the
-   basin, falls back to FIRE.
+   basin (when the relaxation began with FIRE), falls back to FIRE.
 3. **Stability** (:mod:`~polymech.relaxation.stability`): the converged state's pinned Hessian and
    box Schur complement; a negative mode is left by a line search along it
    (:mod:`~polymech.relaxation.escape`) and Newton resumes. The check is kept in the result: the
@@ -93,7 +93,11 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
                 break
             phase = "newton"
             continue
-        out = newton(state, ctx, slow_exit=ctx.n_fallbacks < MAX_FALLBACKS)
+        # slow Newton goes back to FIRE only where the relaxation began with FIRE (a start far
+        # from balance); from a near-balanced start (a generated lattice) Newton keeps going:
+        # FIRE does not refuse folds, and very floppy lattices (p0 = 4.6, r = 1e3) then met a
+        # T1 batch that tangled them
+        out = newton(state, ctx, slow_exit=use_fire and ctx.n_fallbacks < MAX_FALLBACKS)
         state, last_ev = out.state, out.evaluation
         if out.kind == "topology":
             n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
