@@ -65,10 +65,6 @@ NEWTON_EXACT = 0.05
 #: steps along the zero modes (seen: 7e-11 rigid drifts and Schur solves that no longer
 #: converge at p0 = 4.6 with the floor at 1e-12)
 NEWTON_MU_MIN = 1e-9
-#: Newton: T1s deferred to convergence (edges above a quarter of the threshold) are done once
-#: the max force is below this × the force scale, not after the final polish: the swap throws
-#: the state back to forces ~1e-1 anyway (measured: 3–4 iterations saved per deferred batch)
-DEFER_FORCE = 1e-6
 #: hand over from the first-order (FIRE) phase to Newton when the max force is below this ×
 #: the force scale of the start and no T1 happened in the last ``FIRE_QUIET`` iterations
 FIRE_HANDOVER = 1e-2

@@ -33,7 +33,7 @@ import numpy as np
 
 from .. import linalg
 from ..mesh.validate import self_intersections
-from ..tolerances import (DEFER_FORCE, FIRE_HANDOVER, NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0,
+from ..tolerances import (FIRE_HANDOVER, NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0,
                           NEWTON_MU_MIN, NEWTON_SLOW, STEP_WAIVER)
 from . import topology
 from .escape import line_search, lowest_vertex_mode
@@ -87,6 +87,7 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
     mu, nu = NEWTON_MU0, 2.0
     polish_left, last_metric, last_step = opts.polish_steps, None, np.inf
     indefinite_streak = 0
+    raised_before = 0.0
     step_tol = opts.step_tol * ctx.L_ref
     while True:
         if ctx.n_newton >= opts.max_iter:
@@ -109,13 +110,12 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
             ctx.fold_counts.clear()
             ctx.forced_t1 = turning
             return Outcome("topology", state, ev)
-        if ((opts.t1 or opts.t2) and maxf <= DEFER_FORCE * ctx.force_scale
-                and topology.pending(state, opts)):  # the deferred ones, before any polish
-            return Outcome("topology", state, ev)
         metric = max(maxf, smax)
         met = maxf <= ctx.ftol and smax <= ctx.stol and (
             last_step <= step_tol
             or (maxf <= STEP_WAIVER * ctx.ftol and smax <= STEP_WAIVER * ctx.stol))
+        if met and (opts.t1 or opts.t2) and topology.pending(state, opts):
+            return Outcome("topology", state, ev)  # the deferred swaps, before any polish
         polishing = False
         if met:
             if (polish_left > 0 and metric > 1e-15
@@ -124,8 +124,6 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 polishing = True
             last_metric = metric
         if met and not polishing:
-            if (opts.t1 or opts.t2) and topology.pending(state, opts):  # the deferred ones
-                return Outcome("topology", state, ev)
             return Outcome("converged", state, ev)
         # ------------------------------------------ negative-curvature step (Newton creeps)
         if (opts.escape_saddles and indefinite_streak >= 4
@@ -142,8 +140,10 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 ctx.n_newton += 1
                 continue
         # ------------------------------------------------------------ damped Newton step
-        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu)
+        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu,
+                                            indefinite=bool(raised_before))
         ctx.n_newton += 1
+        raised_before = raised
         indefinite_streak = indefinite_streak + 1 if raised else 0
         if step is None:
             if polishing:  # rounding level reached: go on to the stability check
@@ -154,7 +154,7 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
         last_step = step[1]
 
 
-def _damped_step(state, ev, ctx, mu, nu):
+def _damped_step(state, ev, ctx, mu, nu, indefinite=False):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
     (None, mu, nu, raised) when no trial was acceptable; ``raised`` is the largest μ at which
     the damped matrix was indefinite (0 when none was)."""
@@ -230,10 +230,13 @@ def _damped_step(state, ev, ctx, mu, nu):
         rho = actual / pred
         log.debug("mu %.3g: rho %.4f, step %.3g", mu, rho, step.size(ctx.L_ref))
         if rho > NEWTON_ACCEPT:
-            # ÷10 where the model is exact and the forces are still far above the tolerance;
-            # near it (degenerate minima, the floppy manifold above p*) the usual ÷3 at most,
-            # so that Newton does not stride along zero modes with a vanishing damping
-            fast = abs(rho - 1.0) < NEWTON_EXACT and maxf > FAST_DAMPING_ABOVE * ctx.ftol
+            # ÷10 where the model is exact, the forces are still far above the tolerance and
+            # the damped matrix was definite lately; near the tolerance (degenerate minima,
+            # the floppy manifold above p*) the usual ÷3 at most, so that Newton does not
+            # stride along zero modes with a vanishing damping; in an indefinite region (a
+            # saddle left along its negative modes) ÷10 only met a refused factorization next
+            fast = (abs(rho - 1.0) < NEWTON_EXACT and maxf > FAST_DAMPING_ABOVE * ctx.ftol
+                    and not (indefinite or raised))
             shrink = 0.1 if fast else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             mu = max(mu * shrink, NEWTON_MU_MIN)
             return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
