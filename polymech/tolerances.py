@@ -60,10 +60,9 @@ NEWTON_ACCEPT = 1e-4
 #: 10 (the quadratic model is exact there; the usual ÷3 at most left the last iterations of a
 #: Voronoi relaxation converging linearly, ~10× per iteration instead of quadratically)
 NEWTON_EXACT = 0.05
-#: Newton: the damping never falls below this (× the mean diagonal): at a degenerate minimum
-#: (translations; the floppy manifold above p*) a smaller one amplifies rounding noise into
-#: steps along the zero modes (seen: 7e-11 rigid drifts and Schur solves that no longer
-#: converge at p0 = 4.6 with the floor at 1e-12)
+#: Newton: the damping never falls below this (× the mean diagonal), a safeguard: along exact
+#: zero modes (degenerate minima, the floppy manifold above p*) the step is rounding noise
+#: amplified by 1/μ
 NEWTON_MU_MIN = 1e-9
 #: hand over from the first-order (FIRE) phase to Newton when the max force is below this ×
 #: the force scale of the start and no T1 happened in the last ``FIRE_QUIET`` iterations

@@ -10,7 +10,10 @@ augmented matrix is positive definite (inertia of the factorization and of the b
 complement), so every step is a descent step even where H is indefinite or singular. Trial
 steps are accepted on the ratio of actual to predicted energy decrease, the actual one
 computed per element without cancellation, so the ratio stays meaningful down to forces of
-1e-12; steps that invert a cell or make one self-intersecting are rejected. Once the tolerances are met a few polishing
+1e-12. Where the model is exact (|ρ − 1| < ``NEWTON_EXACT``), the forces are far above the
+tolerance and the damped matrix was definite, μ falls 10× (quadratic convergence); else by
+at most 3×. A refused step is first halved (twice at most) before μ is raised, and no step
+carries a rigid translation (an exact zero mode); steps that invert a cell or make one self-intersecting are rejected. Once the tolerances are met a few polishing
 steps take the state to rounding level (moduli at a residual stress σ are off by O(σ)).
 
 The phase ends with an :class:`Outcome`: ``converged`` (hand over to the stability check),
@@ -157,7 +160,8 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
 def _damped_step(state, ev, ctx, mu, nu, indefinite=False):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
     (None, mu, nu, raised) when no trial was acceptable; ``raised`` is the largest μ at which
-    the damped matrix was indefinite (0 when none was)."""
+    the damped matrix was indefinite (0 when none was). ``indefinite``: the previous step met
+    an indefinite damped matrix (then μ falls by 3× at most)."""
     H = ev.hessian_upper  # the upper triangle: all a factorization takes
     maxf = float(np.hypot(ev.gradient[:, 0], ev.gradient[:, 1]).max())
     h_bar = linalg.diag_scale(H)
