@@ -144,6 +144,7 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 continue
         # ------------------------------------------------------------ damped Newton step
         step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu,
+                                            far=maxf > FAST_DAMPING_ABOVE * ctx.ftol,
                                             indefinite=bool(raised_before))
         ctx.n_newton += 1
         raised_before = raised
@@ -157,13 +158,13 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
         last_step = step[1]
 
 
-def _damped_step(state, ev, ctx, mu, nu, indefinite=False):
+def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
     (None, mu, nu, raised) when no trial was acceptable; ``raised`` is the largest μ at which
-    the damped matrix was indefinite (0 when none was). ``indefinite``: the previous step met
+    the damped matrix was indefinite (0 when none was). ``far``: the max force is far above the
+    tolerance (μ may fall 10×, refused steps are halved); ``indefinite``: the previous step met
     an indefinite damped matrix (then μ falls by 3× at most)."""
     H = ev.hessian_upper  # the upper triangle: all a factorization takes
-    maxf = float(np.hypot(ev.gradient[:, 0], ev.gradient[:, 1]).max())
     h_bar = linalg.diag_scale(H)
     g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
     md = state.modes
@@ -219,8 +220,8 @@ def _damped_step(state, ev, ctx, mu, nu, indefinite=False):
         t0 = time.perf_counter()
         dY = state.dcorners(step)
         Y = state.corners()
-        folds = self_intersections(state.mesh, Y + dY)
-        if (state.mesh.cell_areas(Y + dY) <= 0).any() or folds:
+        inverted, folds = _refused(state, Y + dY)
+        if inverted or folds:
             ctx.timings["line_search"] += time.perf_counter() - t0
             for c, i, j in folds:
                 e = _turning_edge(state.mesh, c, i, j)
@@ -239,19 +240,24 @@ def _damped_step(state, ev, ctx, mu, nu, indefinite=False):
             # the floppy manifold above p*) the usual ÷3 at most, so that Newton does not
             # stride along zero modes with a vanishing damping; in an indefinite region (a
             # saddle left along its negative modes) ÷10 only met a refused factorization next
-            fast = (abs(rho - 1.0) < NEWTON_EXACT and maxf > FAST_DAMPING_ABOVE * ctx.ftol
-                    and not (indefinite or raised))
+            fast = abs(rho - 1.0) < NEWTON_EXACT and far and not (indefinite or raised)
             shrink = 0.1 if fast else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             mu = max(mu * shrink, NEWTON_MU_MIN)
             return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
         t0 = time.perf_counter()
-        half = _backtrack(state, ev, step, Y) if maxf > FAST_DAMPING_ABOVE * ctx.ftol else None
+        half = _backtrack(state, ev, step, Y) if far else None
         ctx.timings["line_search"] += time.perf_counter() - t0
         if half is not None:  # the direction is good, the length was not: same matrix
             return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised
         mu *= nu
         nu *= 2.0
     return None, mu, nu, raised
+
+
+def _refused(state, Yn):
+    """Why the corners ``Yn`` (nnz, 2) are no admissible state: (a cell inverted, the
+    self-intersections (cell, side, side) of the folded cells)."""
+    return bool((state.mesh.cell_areas(Yn) <= 0).any()), self_intersections(state.mesh, Yn)
 
 
 def _backtrack(state, ev, step, Y, tries=BACKTRACK):
@@ -265,7 +271,8 @@ def _backtrack(state, ev, step, Y, tries=BACKTRACK):
         if not (pred > 0):
             return None
         dY = state.dcorners(step)
-        if (state.mesh.cell_areas(Y + dY) <= 0).any() or self_intersections(state.mesh, Y + dY):
+        inverted, folds = _refused(state, Y + dY)
+        if inverted or folds:
             return None
         actual = -state.assembler.energy_change(Y, dY)
         log.debug("backtrack: rho %.4f, step %.3g", actual / pred, step.size(1.0))
