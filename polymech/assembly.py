@@ -44,7 +44,11 @@ from .energy.base import Local, packed_layout
 from .errors import ParameterError
 from .geometry import Block, centred
 
-CHUNK = 20000  # elements per chunk
+#: elements per chunk: small enough that the Hessian entries of one chunk (packed, element-last)
+#: land in a part of the CSR data that stays in cache (10⁵ Voronoi cells, Morton-ordered:
+#: Hessian 306 → 235 ms with 20000 → 2000; the gradient is scattered per group, so smaller
+#: chunks cost no full-length bincount each)
+CHUNK = 2000
 #: local Hessian entries scattered by one bincount (a group of chunks): one pass over the
 #: CSR data per group instead of one per side-count bucket
 GROUP_ENTRIES = 2 * 10**7
@@ -172,15 +176,6 @@ class Assembler:
         self.term_calls = {t.name: 0 for t in self.terms}
 
     # ------------------------------------------------------------------ pattern
-    def _dofs(self, si, s, lo, hi):
-        """Flattened DOF ids (n·m·2,) of the corners of rows lo:hi of set ``si`` (cached)."""
-        key = ("dofs", si, lo)
-        d = self._cache.get(key)
-        if d is None:
-            d = (2 * s.verts[lo:hi, :, None] + np.arange(2)).astype(np.int64).ravel()
-            self._cache[key] = d
-        return d
-
     def _build_pattern(self):
         """The upper-triangle CSR pattern (row ≤ column) from the unique coupled vertex
         pairs a ≤ b; every pair owns the entries (2a+α, 2b+β) that lie in the upper
@@ -335,14 +330,36 @@ class Assembler:
                 self._cache[key] = out
         return out
 
-    def _buffer(self, size):
+    def _buffer(self, size, name="hessian"):
         """A scratch array of ``size`` float64 kept between evaluations (a fresh one each
         time would be page-faulted in again: ~20 % of a Hessian evaluation)."""
-        b = self._cache.get("buffer")
+        key = ("buffer", name)
+        b = self._cache.get(key)
         if b is None or b.size < size:
             b = np.empty(size)
-            self._cache["buffer"] = b
+            self._cache[key] = b
         return b[:size]
+
+    def _group_dof_ranges(self, group):
+        """(lo, hi) of each member chunk within the group's DOF entries (2m per element)."""
+        out, at = [], 0
+        for si, lo, hi, off in group[1]:
+            n = (hi - lo) * 2 * self.sets[si].m
+            out.append((at, at + n))
+            at += n
+        return out
+
+    def _group_dofs(self, gi, group):
+        """DOF ids (Σ 2m·n,) of the corners of every element of group ``gi``, chunk after
+        chunk (cached): the gradient of a group is scattered by one ``bincount``."""
+        key = ("gdofs", gi)
+        d = self._cache.get(key)
+        if d is None:
+            d = np.concatenate([(2 * self.sets[si].verts[lo:hi, :, None]
+                                 + np.arange(2)).astype(np.int64).ravel()
+                                for si, lo, hi, off in group[1]])
+            self._cache[key] = d
+        return d
 
     @property
     def nnz(self) -> int:
@@ -425,16 +442,18 @@ class Assembler:
         assembling the sparse matrix: the masses of the FIRE phase, its affine box steps."""
         diag = np.zeros(self.n_dof)
         d2E = np.zeros((3, 3)) if mixed else None
-        for si, s in enumerate(self.sets):
-            m = s.m
-            for lo, hi in s.chunks():
+        for gi, group in enumerate(self._groups()):
+            gdofs = self._group_dofs(gi, group)
+            vals = self._buffer(len(gdofs), "gradient")
+            for (si, lo, hi, off), (glo, ghi) in zip(group[1], self._group_dof_ranges(group)):
+                s = self.sets[si]
+                m = s.m
                 Y = corners[s.pos[lo:hi]]
                 nb = hi - lo
                 loc = self._local(s, Y, s.ids[lo:hi], 2)
                 h = loc.assemble()  # packed (P, nb)
                 lay = packed_layout(m)
-                diag += np.bincount(self._dofs(si, s, lo, hi), h[lay.off].T.ravel(),
-                                    minlength=self.n_dof)
+                vals[glo:ghi] = h[lay.off].T.ravel()
                 dbl = self._chunk_doubles(s, lo, hi)
                 if len(dbl):  # a vertex visited twice: its (I, J) entries are diagonal too
                     q, e = np.divmod(dbl, nb)
@@ -443,6 +462,7 @@ class Assembler:
                 if mixed:
                     dX = strain_displacements(centred(Y)).reshape(nb, 2 * m, 3)
                     d2E += np.einsum("nia,ijn,njb->ab", dX, loc.full(), dX, optimize=True)
+            diag += np.bincount(gdofs, vals, minlength=self.n_dof)
         return diag, d2E
 
     def evaluate(self, corners, order=2, mixed=True, reference=None) -> Evaluation:
@@ -471,14 +491,17 @@ class Assembler:
         for gi, group in enumerate(self._groups()):
             size, members = group
             buf = self._buffer(size) if order >= 2 else None
-            for si, lo, hi, off in members:
+            gdofs = self._group_dofs(gi, group)
+            gvals = self._buffer(len(gdofs), "gradient")
+            xvals = self._buffer(3 * len(gdofs), "xi").reshape(3, -1) if xi is not None \
+                else None
+            for (si, lo, hi, off), (glo, ghi) in zip(members, self._group_dof_ranges(group)):
                 s = self.sets[si]
                 m = s.m
                 Y = corners[s.pos[lo:hi]]
                 loc = self._local(s, Y, s.ids[lo:hi], order)
                 energy += float(loc.energy.sum())
-                dofs = self._dofs(si, s, lo, hi)
-                grad += np.bincount(dofs, loc.gradient.ravel(), minlength=n)
+                gvals[glo:ghi] = loc.gradient.ravel()
                 if order >= 2:  # packed (P, nb), in place in the group buffer
                     loc.assemble(out=buf[off:off + (hi - lo) * packed_layout(m).P])
                 if mixed:
@@ -489,8 +512,12 @@ class Assembler:
                     if order >= 2:
                         xl = np.matmul(np.ascontiguousarray(np.moveaxis(loc.full(), -1, 0)), dX)
                         d2E += dX.reshape(-1, 3).T @ xl.reshape(-1, 3)
-                        for k in range(3):
-                            xi[:, k] += np.bincount(dofs, xl[..., k].ravel(), minlength=n)
+                        xvals[:, glo:ghi] = xl.reshape(-1, 3).T
+            # one scatter per group, not one full-length bincount per chunk
+            grad += np.bincount(gdofs, gvals, minlength=n)
+            if xvals is not None:
+                for k in range(3):
+                    xi[:, k] += np.bincount(gdofs, xvals[k], minlength=n)
             if order >= 2:
                 slots, dbl = self._group_slots(gi, group)
                 part = np.bincount(slots, buf, minlength=self._pattern[2])

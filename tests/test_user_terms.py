@@ -89,8 +89,12 @@ def test_far_from_origin_does_not_lose_digits(mesh, params):
     far = mesh.with_geometry(mesh.vertices + 1e6)
     a = builtin(mesh, params).evaluate(mesh)
     b = reimplemented(far, params).evaluate(far)
-    assert _rel(b.hessian.toarray(), a.hessian.toarray()) < 1e-9
-    assert _rel(b.xi, a.xi) < 1e-9
+    # the shifted input itself is rounded to half a spacing of 1e6 (5.8e-11), which moves
+    # the Hessian of the shortest edge by about that over its length (here ~2e-9); corners
+    # used uncentred would lose ~1e12 × 1e-16 = 1e-4
+    tol = 10 * np.spacing(1e6) / float(mesh.edge_lengths().min())
+    assert _rel(b.hessian.toarray(), a.hessian.toarray()) < tol
+    assert _rel(b.xi, a.xi) < tol
 
 
 def test_energy_change_matches_builtin(mesh, params):

@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import linalg
 from ..errors import MeshError, ParameterError
+from ..mesh.changes import t1_candidates
 from ..mesh.validate import check_simple
 from ..status import Status
 from . import stability, topology
@@ -182,6 +183,38 @@ def simple_polygons(mesh) -> str:
     return ""
 
 
+#: an edge shorter than this × the reference length at the end of a relaxation has vanished
+VANISHED = 1e-4
+
+
+def _vanishing_edge(ctx, state, status, ev, lengths):
+    """Id of the edge a stopped relaxation is collapsing onto, or None.
+
+    An edge shorter than VANISHED × the reference length (converged or not). And, for a
+    run that did not converge, the shortest edge below the T1 threshold that ends at the
+    vertex of the largest force: a shrinking edge keeps pulling its ends with its full
+    tension whatever its length (the perimeter's kink at zero length), so the unbalanced
+    force of a state sliding onto that kink sits there, at any length the iteration limit
+    happens to stop it (with T1 on: only an edge no T1 can take)."""
+    if status not in (Status.NOT_CONVERGED, Status.OK):
+        return None
+    k = int(np.argmin(lengths))
+    if lengths[k] < VANISHED * ctx.L_ref:
+        return k
+    if status != Status.NOT_CONVERGED:
+        return None
+    v = int(np.argmax(np.hypot(ev.gradient[:, 0], ev.gradient[:, 1])))
+    verts = state.mesh.topology.edges.verts
+    cand = np.flatnonzero(((verts[:, 0] == v) | (verts[:, 1] == v))
+                          & (lengths < ctx.opts.t1_threshold * float(lengths.mean())))
+    if not len(cand):
+        return None
+    k = int(cand[np.argmin(lengths[cand])])
+    if ctx.opts.t1 and len(t1_candidates(state.mesh, np.inf, among=[k])):
+        return None  # a T1 can still take it (pending): not a kink the run is stuck on
+    return k
+
+
 def _finish(ctx, state, status, message, stab, ev, coll) -> RelaxResult:
     opts = ctx.opts
     mesh = state.mesh
@@ -197,15 +230,17 @@ def _finish(ctx, state, status, message, stab, ev, coll) -> RelaxResult:
         message = f"{message}; {note}" if message else note
     lengths = mesh.edge_lengths()
     min_edge = float(lengths.min()) if len(lengths) else float("nan")
-    if status in (Status.NOT_CONVERGED, Status.OK) and min_edge < 1e-4 * ctx.L_ref:
-        k = int(np.argmin(lengths))
+    k = _vanishing_edge(ctx, state, status, ev, lengths) if len(lengths) else None
+    if k is not None:
         a, b = (int(x) for x in mesh.topology.edges.verts[k])
         hint = ("; T1 transitions are off (t1=False)" if not opts.t1 else
                 "; no T1 is possible there (not two trivalent vertices between four cells)")
+        where = ("" if lengths[k] < VANISHED * ctx.L_ref else
+                 f"; the largest unbalanced force ({maxf:.2g}) is at its end")
         status = Status.SINGULAR
-        message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
+        message = (f"edge ({a}, {b}) vanishes (length {float(lengths[k]):.2g}, mean "
                    f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
-                   f"there and H grows like 1/length{hint}")
+                   f"there and H grows like 1/length{where}{hint}")
     if status in (Status.OK, Status.NOT_CONVERGED, Status.UNSTABLE):
         tangle = simple_polygons(mesh)
         if tangle:
