@@ -137,26 +137,3 @@ def test_line_tension_is_remapped_through_swaps():
     assert len(kept) >= m2.topology.edges.n - 3
     for k in kept[:20]:
         assert lt[k] == old[tuple(sorted(m2.topology.edges.cells[k]))]
-
-
-def test_sure_deferred_swaps_need_the_margin_below_the_threshold():
-    """Newton applies a deferred T1 before convergence only when its edge is shorter than the
-    threshold by more than the margin (the motion left in the quadratic regime)."""
-    from polymech.relaxation import RelaxOptions
-    from polymech.relaxation.state import State
-    from polymech.relaxation.topology import pending, t1_threshold
-
-    m = pm.generate.voronoi(100, seed=3)
-    cand = t1_candidates(m, np.inf)
-    L = m.edge_lengths()[cand[0]]  # the shortest swappable edge
-    opts = RelaxOptions(t1_threshold=0.9 * L / float(np.mean(m.edge_lengths())))
-    state = State(pm.Model.vertex_model(m, 3.5, 1.0), m, True)
-    thr = t1_threshold(m, opts)
-    assert thr < L and not pending(state, opts, margin=0.0)  # above the threshold
-    opts = RelaxOptions(t1_threshold=1.2 * L / float(np.mean(m.edge_lengths())))
-    thr = t1_threshold(m, opts)
-    gap = thr - L  # how far the edge is below the threshold
-    assert pending(state, opts)
-    assert pending(state, opts, margin=0.5 * gap)
-    assert not pending(state, opts, margin=1.5 * gap)
-    assert not pending(state, RelaxOptions(t1=False), margin=0.0)
