@@ -47,11 +47,6 @@ log = logging.getLogger(__name__)
 #: the damping falls 10× per exact step only while the max force exceeds this × the tolerance
 FAST_DAMPING_ABOVE = 1e3
 
-#: in the quadratic regime (the last step matched its model) the vertices move by less than
-#: the last step before convergence; an edge shorter than the T1 threshold by more than this
-#: × that step is swapped at convergence whatever happens: its batch is applied at once
-SURE_MARGIN = 2.0
-
 #: halvings of a refused damped step tried before the damping is raised
 BACKTRACK = 2
 
@@ -94,7 +89,6 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
     f_far = FIRE_HANDOVER * ctx.force_scale
     mu, nu = NEWTON_MU0, 2.0
     polish_left, last_metric, last_step = opts.polish_steps, None, np.inf
-    last_exact = False  # the last step matched its quadratic model (|ρ − 1| < NEWTON_EXACT)
     indefinite_streak = 0
     raised_before = 0.0
     step_tol = opts.step_tol * ctx.L_ref
@@ -125,9 +119,6 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
             or (maxf <= STEP_WAIVER * ctx.ftol and smax <= STEP_WAIVER * ctx.stol))
         if met and (opts.t1 or opts.t2) and topology.pending(state, opts):
             return Outcome("topology", state, ev)  # the deferred swaps, before any polish
-        if (opts.t1 and not met and last_exact
-                and topology.pending(state, opts, margin=SURE_MARGIN * last_step)):
-            return Outcome("topology", state, ev)  # deferred swaps that are sure already
         polishing = False
         if met:
             if (polish_left > 0 and metric > 1e-15
@@ -148,7 +139,7 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
             if found is not None:
                 ctx.n_curvature_steps += 1
                 state = state.moved(state.apply(found[1]))
-                mu, nu, last_step, last_exact = NEWTON_MU0, 2.0, np.inf, False
+                mu, nu, last_step = NEWTON_MU0, 2.0, np.inf
                 ctx.n_newton += 1
                 continue
         # ------------------------------------------------------------ damped Newton step
@@ -164,7 +155,7 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 continue
             return Outcome("stalled", state, ev)
         state = state.moved(step[0])
-        last_step, last_exact = step[1], step[2]
+        last_step = step[1]
 
 
 def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
@@ -252,13 +243,12 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
             fast = abs(rho - 1.0) < NEWTON_EXACT and far and not (indefinite or raised)
             shrink = 0.1 if fast else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             mu = max(mu * shrink, NEWTON_MU_MIN)
-            exact = abs(rho - 1.0) < NEWTON_EXACT
-            return (state.apply(step), step.size(ctx.L_ref), exact), mu, 2.0, raised
+            return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
         t0 = time.perf_counter()
         half = _backtrack(state, ev, step, Y) if far else None
         ctx.timings["line_search"] += time.perf_counter() - t0
         if half is not None:  # the direction is good, the length was not: same matrix
-            return (state.apply(half), half.size(ctx.L_ref), False), 2.0 * mu, 2.0, raised
+            return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised
         mu *= nu
         nu *= 2.0
     return None, mu, nu, raised

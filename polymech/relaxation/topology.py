@@ -101,19 +101,11 @@ def _squeeze(mesh, model, opts, tlog, cell_ids):
     return mesh, model, changed
 
 
-def pending(state, opts, urgent=False, margin=None) -> bool:
+def pending(state, opts, urgent=False) -> bool:
     """Is there a T1 or T2 to do at this state? With ``urgent``, only T2s and T1s of edges
     below a quarter of the threshold (collapsing: Newton defers the others to its end, so
-    that one symbolic analysis serves more iterations and a batch holds more swaps). With
-    ``margin`` (a length), only T1s of edges shorter than the threshold by more than it (no
-    T2: their areas are checked at convergence)."""
+    that one symbolic analysis serves more iterations and a batch holds more swaps)."""
     mesh = state.mesh
-    if margin is not None:
-        if not opts.t1:
-            return False
-        thr = t1_threshold(mesh, opts) - margin
-        return thr > 0 and mesh.edge_lengths().min() < thr and len(
-            changes.t1_candidates(mesh, thr)) > 0
     if opts.t2 and (len(_t2_cands(mesh, opts)) or len(_squeeze_cands(mesh, opts))):
         return True
     if opts.t1:
