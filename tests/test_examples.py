@@ -97,3 +97,17 @@ def test_rheology_spectrum_example_runs(tmp_path, capsys):
             assert r["n_zero_modes"] > 2 and r["n_coupled_modes"] == 0
     assert (tmp_path / "spectrum.png").stat().st_size > 20000
     assert len(list(tmp_path.glob("*.h5"))) == 4
+
+
+def test_assembly_benchmark_runs(capsys):
+    """benchmarks/bench_assembly.py on a tiny mesh: its three variants, one table."""
+    spec = importlib.util.spec_from_file_location("ba", ROOT / "benchmarks" / "bench_assembly.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    from polymech import assembly
+    chunk = assembly.CHUNK
+    assert mod.main(["--sizes", "60", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    for name in ("morton ", "morton, chunk 20000", "random"):
+        assert name in out
+    assert assembly.CHUNK == chunk  # restored after the 20000-element variant
