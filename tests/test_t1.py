@@ -137,3 +137,29 @@ def test_line_tension_is_remapped_through_swaps():
     assert len(kept) >= m2.topology.edges.n - 3
     for k in kept[:20]:
         assert lt[k] == old[tuple(sorted(m2.topology.edges.cells[k]))]
+
+
+def test_the_deferred_batch_takes_the_edges_just_above_the_threshold():
+    """At convergence the batch also swaps edges below DEFER_WIDEN × the threshold (each one
+    left would come back as a batch of its own after the re-equilibration); elsewhere only
+    edges below the threshold."""
+    from polymech.relaxation import RelaxOptions
+    from polymech.relaxation.driver import DEFER_WIDEN
+    from polymech.relaxation.state import State
+    from polymech.relaxation.topology import TopologyLog, apply
+
+    assert 1.0 < DEFER_WIDEN < 1.5  # below the new edge's 1.5 × threshold: no swap back
+    m = pm.generate.voronoi(100, seed=3)
+    cand = t1_candidates(m, np.inf)
+    L = m.edge_lengths()
+    mean = float(np.mean(L))
+    # a threshold just below the shortest swappable edge, within the widened band
+    frac = 0.99 * L[cand[0]] / mean
+    opts = RelaxOptions(t1_threshold=frac)
+    state = State(pm.Model.vertex_model(m, 3.5, 1.0), m, True)
+    band = [e for e in cand if L[e] < DEFER_WIDEN * frac * mean]
+    assert apply(state, opts, TopologyLog(), {}) is None  # nothing below the threshold
+    tlog = TopologyLog()
+    new = apply(state, opts, tlog, {}, widen=DEFER_WIDEN)
+    assert new is not None and 1 <= tlog.n_t1 <= len(band)
+    _check_tiling(new.mesh)

@@ -58,6 +58,7 @@ class Context:
         self.n_neg_start = None
         self.fold_counts = {}  # edge id → Newton trials refused because it would turn over
         self.forced_t1 = []  # edges to swap at the next topology change whatever their length
+        self.at_convergence = False  # the pending topology change is the deferred batch
         self.unswappable = set()  # turning edges that could not be swapped (this topology)
         self.a_ref = float(np.mean(np.abs(mesh.cell_areas())))
         self.L_ref = float(np.mean(mesh.edge_lengths()))

@@ -43,6 +43,12 @@ log = logging.getLogger(__name__)
 BIG_BATCH = 0.005
 #: FIRE steps of a fallback (Newton stalled or slow, or after a big topology batch)
 FALLBACK_STEPS = 2000
+#: the deferred batch at convergence also takes the swappable edges below this × the T1
+#: threshold: the re-equilibration after a batch moves edges near the threshold across it,
+#: and each such edge was one more batch and one more Newton phase from a max force ~0.1
+#: (10⁴ cells, seed 1: 41 -> 21 Newton iterations, 54 -> 33 factorizations; the new edge of a
+#: swap is 1.5 × the threshold, so that a swapped edge is not taken back)
+DEFER_WIDEN = 1.3
 #: fallbacks to FIRE after big batches or slow Newton progress, at most (then Newton goes on)
 MAX_FALLBACKS = 10
 
@@ -103,7 +109,9 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         if out.kind == "topology":
             n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
             forced, ctx.forced_t1 = ctx.forced_t1, []
-            new = topology.apply(state, opts, ctx.tlog, ctx.timings, forced)
+            widen = DEFER_WIDEN if ctx.at_convergence else 1.0
+            ctx.at_convergence = False
+            new = topology.apply(state, opts, ctx.tlog, ctx.timings, forced, widen=widen)
             if new is None and forced:  # a turning edge that cannot be swapped: go on without
                 ctx.unswappable.update(forced)
                 continue

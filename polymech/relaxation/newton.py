@@ -118,6 +118,7 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
             last_step <= step_tol
             or (maxf <= STEP_WAIVER * ctx.ftol and smax <= STEP_WAIVER * ctx.stol))
         if met and (opts.t1 or opts.t2) and topology.pending(state, opts):
+            ctx.at_convergence = True
             return Outcome("topology", state, ev)  # the deferred swaps, before any polish
         polishing = False
         if met:

@@ -125,10 +125,10 @@ def _t2_cands(mesh, opts):
                                  edge_area=0.1 * a)
 
 
-def apply(state: State, opts, tlog: TopologyLog, timings, forced=()) -> State | None:
-    """Apply every pending T2, then every pending T1 (a batch; the edge ids ``forced`` too,
-    whatever their length, where a swap is possible); a new :class:`State` with the model
-    rebound, or None when nothing changed."""
+def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) -> State | None:
+    """Apply every pending T2, then every pending T1 (a batch; the edges below ``widen`` × the
+    threshold, and the edge ids ``forced`` whatever their length, where a swap is possible);
+    a new :class:`State` with the model rebound, or None when nothing changed."""
     t0 = time.perf_counter()
     mesh, model, cell_ids = state.mesh, state.model, state.cell_ids
     changed = False
@@ -148,7 +148,7 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=()) -> State | 
                 log.info("%d T2 transition(s) (total %d)", len(recs), tlog.n_t2)
     if opts.t1:
         thr = t1_threshold(mesh, opts)
-        cand = changes.t1_candidates(mesh, thr)
+        cand = changes.t1_candidates(mesh, widen * thr)
         if len(forced) and not changed:  # (a T2 renumbered the edges: forced ids are stale)
             extra = changes.t1_candidates(mesh, np.inf)
             cand = np.concatenate([cand, np.intersect1d(extra, np.asarray(forced))])
