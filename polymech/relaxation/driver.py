@@ -4,8 +4,9 @@ r"""Ground states: :func:`relax` composes the phases of a relaxation.
    T2 checks every few steps, until the topology has settled.
 2. **Newton** (:mod:`~polymech.relaxation.newton`) at a fixed topology, reusing the factorization's
    symbolic analysis; a T1/T2 that becomes due ends the phase, the driver applies the batch and
-   Newton resumes (after a large batch, FIRE first). A stall, or slow progress far from the
-   basin (when the relaxation began with FIRE), falls back to FIRE.
+   Newton resumes (after a large batch, or a batch met far from the basin, FIRE first; the
+   deferred batch at convergence also takes the edges just above the threshold). A stall, or
+   slow progress far from the basin (when the relaxation began with FIRE), falls back to FIRE.
 3. **Stability** (:mod:`~polymech.relaxation.stability`): the converged state's pinned Hessian and
    box Schur complement; a negative mode is left by a line search along it
    (:mod:`~polymech.relaxation.escape`) and Newton resumes. The check is kept in the result: the
@@ -28,6 +29,7 @@ from ..errors import MeshError, ParameterError
 from ..mesh.changes import t1_candidates
 from ..mesh.validate import check_simple
 from ..status import Status
+from ..tolerances import FIRE_HANDOVER
 from . import stability, topology
 from .context import Context
 from .escape import box_mode, line_search, lowest_vertex_mode
@@ -124,8 +126,15 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             ctx.fold_counts.clear()
             ctx.set_tolerances(state.model, state.mesh)
             batch = ctx.tlog.n_t1 + ctx.tlog.n_t2 - n_before
-            if batch > BIG_BATCH * state.mesh.n_cells and ctx.n_fallbacks < MAX_FALLBACKS:
-                ctx.n_fallbacks += 1
+            # an urgent batch met far from the basin (max force above FIRE's hand-over force,
+            # in a relaxation that began with FIRE): the topology has not settled, and Newton's
+            # long steps there keep shrinking edges (10⁴ cells, seed 2: 9 and 11 Newton
+            # iterations at forces ~1, a T1 batch each, before the slow exit) — FIRE again
+            far = (widen == 1.0 and use_fire and out.evaluation is not None
+                   and ctx.metrics(state, out.evaluation)[0] > FIRE_HANDOVER * ctx.force_scale)
+            big = batch > BIG_BATCH * state.mesh.n_cells
+            if (big or far) and ctx.n_fallbacks < MAX_FALLBACKS:
+                _fallback(ctx, "big_batch" if big else "far_batch")
                 phase, fire_budget = "fire", FALLBACK_STEPS
             continue
         if out.kind == "collapsed":
@@ -136,12 +145,12 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             message = f"no convergence in {opts.max_iter} Newton iterations"
             break
         if out.kind == "slow":
-            ctx.n_fallbacks += 1
+            _fallback(ctx, "slow")
             phase, fire_budget = "fire", FALLBACK_STEPS
             continue
         if out.kind == "stalled":
             if ctx.n_fallbacks < 3:
-                ctx.n_fallbacks += 1
+                _fallback(ctx, "stalled")
                 phase, fire_budget = "fire", FALLBACK_STEPS
                 continue
             status = Status.NOT_CONVERGED
@@ -180,6 +189,13 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         state = state.moved(state.apply(found[1]))
         stab = None
     return _finish(ctx, state, status, message, stab, last_ev, coll)
+
+
+def _fallback(ctx, reason):
+    """Count a fall-back from Newton to FIRE (``counters['fallbacks_<reason>']``)."""
+    ctx.n_fallbacks += 1
+    key = f"fallbacks_{reason}"
+    ctx.counters[key] = ctx.counters.get(key, 0) + 1
 
 
 def simple_polygons(mesh) -> str:
