@@ -113,3 +113,26 @@ def test_validate_three_cells_on_an_edge():
     m = pm.PolygonMesh(v, [0, 3, 6, 9], [0, 1, 2, 1, 0, 3, 0, 1, 4])
     with pytest.raises(MeshError, match="more than two|same direction"):
         m.validate()
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 6])
+def test_voronoi_of_a_handful_of_cells_tiles_its_box(n):
+    """A few seeds need copies beyond the first ring (the margin exceeds the box): every
+    seed gives a valid periodic tiling of area n."""
+    for seed in range(20):
+        m = pm.generate.voronoi(n, seed=seed)
+        m.validate()
+        assert m.n_cells == n and abs(m.cell_areas().sum() - n) < 1e-9
+
+
+def test_voronoi_cells_follow_a_morton_curve():
+    """Cells are numbered along the Z-order curve of their seeds: consecutive cells are close
+    (mean centroid distance of consecutive ids about one spacing, against ~0.5 L at random)."""
+    from polymech.generate.voronoi import z_order
+
+    m = pm.generate.voronoi(400, seed=2)
+    c = np.mod(m.cell_centroids() @ np.linalg.inv(m.box), 1.0) @ m.box
+    d = np.linalg.norm(np.diff(c, axis=0), axis=1)
+    assert np.median(d) < 2.0  # unit mean area: spacing ~1, box side 20
+    with pytest.raises(ValueError):
+        z_order(np.zeros((1, 2)), bits=33)

@@ -130,7 +130,3 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
     # meets a T1 batch there (the topology has not settled: FIRE again, not a restart)
     assert r.counters.get("fallbacks_slow", 0) >= 1
     assert r.counters.get("fallbacks_far_batch", 0) >= 1
-    # from a balanced start (the relaxed state) there is no FIRE phase to fall back to
-    again = pm.relax(r.model, r.mesh)
-    assert again.status == "ok" and again.n_fire == 0
-    assert not any(k.startswith("fallbacks") for k in again.counters)

@@ -114,11 +114,31 @@ def test_moduli_equal_dense_pseudo_inverse(p0, r, seed):
 
 
 def test_frozen_topology_flags_the_vanishing_edge():
+    """With T1 off at p0 = 3.0 edges slide onto the perimeter's kink at zero length: the run
+    ends singular (an edge below 1e-4 of the mean) or collapsed, or, where the iteration
+    budget stopped it on the way, not converged with the sliding edge named."""
     m = pm.generate.voronoi(40, seed=4)
     r = pm.relax(pm.Model.vertex_model(m, 3.0, 1.0), m, t1=False, max_iter=300)
-    assert r.status in ("singular", "collapsed"), r.message
+    assert r.status in ("singular", "collapsed", "not_converged"), r.message
     if r.status == "singular":
         assert "vanishes" in r.message and "T1" in r.message
+    if r.status == "not_converged":
+        assert "no convergence in 300 Newton iterations" in r.message  # the reason is kept
+        assert "is vanishing" in r.message and "t1=False" in r.message
+        a, b = (int(x) for x in r.message.split("edge (")[1].split(")")[0].split(","))
+        k = np.flatnonzero((r.mesh.topology.edges.verts == [a, b]).all(axis=1))
+        L = r.mesh.edge_lengths()
+        assert len(k) == 1 and L[k[0]] < 0.02 * L.mean()
+        f = np.hypot(*r.model.evaluate(r.mesh).gradient.T)
+        assert int(np.argmax(f)) in (a, b)  # the largest force at its end
+
+
+def test_a_short_run_keeps_its_reason():
+    """Stopped by the budget far from balance with T1 on: the message says so first."""
+    m = pm.generate.voronoi(40, seed=0)
+    r = pm.relax(pm.Model.vertex_model(m, 3.0, 1.0), m, max_iter=3, first_order="none")
+    assert r.status == "not_converged"
+    assert r.message.startswith("no convergence in 3 Newton iterations")
 
 
 def test_line_tension_is_remapped_through_swaps():
@@ -148,7 +168,13 @@ def test_the_deferred_batch_takes_the_edges_just_above_the_threshold():
     from polymech.relaxation.state import State
     from polymech.relaxation.topology import TopologyLog, apply
 
-    assert 1.0 < DEFER_WIDEN < 1.5  # below the new edge's 1.5 × threshold: no swap back
+    from polymech.relaxation.driver import _widen
+    from polymech.tolerances import T1_NEW_LENGTH
+
+    assert 1.0 < DEFER_WIDEN < T1_NEW_LENGTH  # below the new edge's length: no swap back
+    assert _widen(RelaxOptions()) == DEFER_WIDEN
+    assert _widen(RelaxOptions(t1_new_length=1.2)) == pytest.approx(1.08)
+    assert _widen(RelaxOptions(t1_new_length=1.05)) == 1.0
     m = pm.generate.voronoi(100, seed=3)
     cand = t1_candidates(m, np.inf)
     L = m.edge_lengths()
@@ -161,5 +187,33 @@ def test_the_deferred_batch_takes_the_edges_just_above_the_threshold():
     assert apply(state, opts, TopologyLog(), {}) is None  # nothing below the threshold
     tlog = TopologyLog()
     new = apply(state, opts, tlog, {}, widen=DEFER_WIDEN)
-    assert new is not None and 1 <= tlog.n_t1 <= len(band)
+    assert new is not None and tlog.n_t1 >= 1
+    verts = m.topology.edges.verts
+    band_pairs = {frozenset(map(int, verts[e])) for e in band}
+    swapped = {frozenset(map(int, r["edge"])) for r in tlog.t1}
+    assert swapped <= band_pairs and frozenset(map(int, verts[cand[0]])) in swapped
     _check_tiling(new.mesh)
+
+
+def test_newton_marks_the_batch_it_defers_to_convergence():
+    """A converged state with an edge just below the threshold: Newton ends 'topology' and
+    marks it as the batch at convergence (the one the driver widens); an urgent one is not."""
+    from polymech.linalg import Factorizer
+    from polymech.relaxation import RelaxOptions
+    from polymech.relaxation.context import Context
+    from polymech.relaxation.newton import newton
+    from polymech.relaxation.state import State
+
+    m = pm.generate.voronoi(100, seed=3)
+    res = pm.relax(pm.Model.vertex_model(m, 3.5, 1.0), m)
+    assert res.status == "ok"
+    L = res.mesh.edge_lengths()
+    e = t1_candidates(res.mesh, np.inf)[0]
+    opts = RelaxOptions(t1_threshold=1.01 * L[e] / float(L.mean()))
+    ctx = Context(opts, Factorizer(), res.mesh, res.model)
+    out = newton(State(res.model, res.mesh, True), ctx)
+    assert out.kind == "topology" and ctx.at_convergence
+    opts = RelaxOptions(t1_threshold=min(0.49, 5.0 * L[e] / float(L.mean())))
+    ctx = Context(opts, Factorizer(), res.mesh, res.model)
+    out = newton(State(res.model, res.mesh, True), ctx)
+    assert out.kind == "topology" and not ctx.at_convergence  # urgent: below a quarter

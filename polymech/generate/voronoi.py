@@ -47,13 +47,13 @@ def voronoi(cells, seed=0, area=1.0) -> PolygonMesh:
     spacing = L / np.sqrt(n)
     margin = MARGIN
     while True:
-        m = min(margin * spacing, L)
+        m = min(margin * spacing, 3.0 * L)
         ext = _periodic_copies(pts, L, m)
         tri = Delaunay(ext)
         corners, offsets, ok = _cells(tri, ext, n, pts)
         if ok:
             break
-        if m >= L:  # pragma: no cover - cannot happen with a full copy ring
+        if m >= 3.0 * L:  # pragma: no cover - three rings of copies bound every cell
             raise ParameterError("Voronoi construction failed (unbounded cell); try another "
                                  "seed")
         margin *= 2.0
@@ -73,17 +73,21 @@ def _spread_bits(x):
 
 def z_order(s, bits=16) -> np.ndarray:
     """Morton keys (n,) of points ``s`` (n, 2) in the unit square: the bits of the cell of
-    a 2^bits × 2^bits grid that holds each point, x and y interleaved."""
+    a 2^bits × 2^bits grid that holds each point, x and y interleaved (bits ≤ 32)."""
+    if not 1 <= bits <= 32:
+        raise ValueError(f"z_order takes 1 to 32 bits per axis, got {bits}")
     g = np.clip(np.floor(np.asarray(s, dtype=float) * 2**bits), 0, 2**bits - 1)
     g = g.astype(np.uint64)
     return _spread_bits(g[:, 0]) | (_spread_bits(g[:, 1]) << np.uint64(1))
 
 
 def _periodic_copies(pts, L, m):
-    """The seeds and their copies within ``m`` of the box (all 8 neighbours' strips)."""
+    """The seeds and their copies within ``m`` of the box (the neighbours' strips; more than
+    one ring of copies where ``m`` exceeds the box, as for a handful of cells)."""
     out = [pts]
-    for i in (-1, 0, 1):
-        for j in (-1, 0, 1):
+    r = max(1, int(np.ceil(m / L)))
+    for i in range(-r, r + 1):
+        for j in range(-r, r + 1):
             if i == j == 0:
                 continue
             q = pts + np.array([i, j]) * L

@@ -43,15 +43,18 @@ log = logging.getLogger(__name__)
 
 #: a topology batch touching more than this fraction of the cells sends Newton back to FIRE
 BIG_BATCH = 0.005
-#: FIRE steps of a fallback (Newton stalled or slow, or after a big topology batch)
+#: FIRE steps of a fallback (Newton stalled or slow, or after a big topology batch or one met
+#: far from the basin)
 FALLBACK_STEPS = 2000
 #: the deferred batch at convergence also takes the swappable edges below this × the T1
 #: threshold: the re-equilibration after a batch moves edges near the threshold across it,
 #: and each such edge was one more batch and one more Newton phase from a max force ~0.1
-#: (10⁴ cells, seed 1: 41 -> 21 Newton iterations, 54 -> 33 factorizations; the new edge of a
-#: swap is 1.5 × the threshold, so that a swapped edge is not taken back)
+#: (10⁴ cells, seed 1: 41 -> 21 Newton iterations, 54 -> 33 factorizations). Kept below the
+#: new edge of a swap (``t1_new_length`` × the threshold, and its cap of half the mean edge) so
+#: that a swap just made is not taken back (:func:`_widen`)
 DEFER_WIDEN = 1.3
-#: fallbacks to FIRE after big batches or slow Newton progress, at most (then Newton goes on)
+#: fallbacks to FIRE after big batches, batches far from the basin or slow Newton progress, at
+#: most (then Newton goes on); a stalled Newton falls back at most 3 times besides
 MAX_FALLBACKS = 10
 
 
@@ -90,6 +93,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     phase = "fire" if use_fire else "newton"
     fire_budget = opts.fire_max_iter
     status, message, stab, last_ev, coll = None, "", None, ev0, np.zeros(0, dtype=np.int64)
+    budget = False  # stopped by the Newton iteration budget
     while status is None:
         if ctx.tlog.n_t1 > max_t1:
             status, message = Status.NOT_CONVERGED, f"more than {max_t1} T1 transitions; stopped"
@@ -111,7 +115,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         if out.kind == "topology":
             n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
             forced, ctx.forced_t1 = ctx.forced_t1, []
-            widen = DEFER_WIDEN if ctx.at_convergence else 1.0
+            widen = _widen(opts) if ctx.at_convergence else 1.0
             ctx.at_convergence = False
             new = topology.apply(state, opts, ctx.tlog, ctx.timings, forced, widen=widen)
             if new is None and forced:  # a turning edge that cannot be swapped: go on without
@@ -141,7 +145,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             status, coll = Status.COLLAPSED, out.cells
             break
         if out.kind == "budget":
-            status = Status.NOT_CONVERGED
+            status, budget = Status.NOT_CONVERGED, True
             message = f"no convergence in {opts.max_iter} Newton iterations"
             break
         if out.kind == "slow":
@@ -149,7 +153,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             phase, fire_budget = "fire", FALLBACK_STEPS
             continue
         if out.kind == "stalled":
-            if ctx.n_fallbacks < 3:
+            if ctx.counters.get("fallbacks_stalled", 0) < 3:
                 _fallback(ctx, "stalled")
                 phase, fire_budget = "fire", FALLBACK_STEPS
                 continue
@@ -188,7 +192,14 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         log.info("left a saddle along a negative mode: lambda=%.3g, dE=%.3g", lm[0], found[0])
         state = state.moved(state.apply(found[1]))
         stab = None
-    return _finish(ctx, state, status, message, stab, last_ev, coll)
+    return _finish(ctx, state, status, message, stab, last_ev, coll, budget)
+
+
+def _widen(opts) -> float:
+    """The widening of the batch at convergence: DEFER_WIDEN, but below 0.9 × the new edge of
+    a swap (``t1_new_length`` × the threshold, capped at half the mean edge)."""
+    new_edge = min(opts.t1_new_length, 0.5 / opts.t1_threshold)
+    return max(1.0, min(DEFER_WIDEN, 0.9 * new_edge))
 
 
 def _fallback(ctx, reason):
@@ -211,23 +222,17 @@ def simple_polygons(mesh) -> str:
 VANISHED = 1e-4
 
 
-def _vanishing_edge(ctx, state, status, ev, lengths):
-    """Id of the edge a stopped relaxation is collapsing onto, or None.
-
-    An edge shorter than VANISHED × the reference length (converged or not). And, for a
-    run that did not converge, the shortest edge below the T1 threshold that ends at the
-    vertex of the largest force: a shrinking edge keeps pulling its ends with its full
-    tension whatever its length (the perimeter's kink at zero length), so the unbalanced
-    force of a state sliding onto that kink sits there, at any length the iteration limit
-    happens to stop it (with T1 on: only an edge no T1 can take)."""
-    if status not in (Status.NOT_CONVERGED, Status.OK):
+def _sliding_edge(ctx, state, ev, lengths):
+    """Id of the edge a relaxation that ran out of Newton iterations is sliding onto, or None:
+    the shortest edge below the T1 threshold, that no T1 can take (or T1 is off), ending at the
+    vertex of the largest force (above the tolerance). A shrinking edge keeps pulling its ends
+    with its full tension whatever its length (the perimeter's kink at zero length), so the
+    unbalanced force of a state sliding onto that kink sits there, at any length the
+    iteration limit happens to stop it."""
+    f = np.hypot(ev.gradient[:, 0], ev.gradient[:, 1])
+    if not len(f) or len(f) != state.mesh.n_vertices or f.max() <= ctx.ftol:
         return None
-    k = int(np.argmin(lengths))
-    if lengths[k] < VANISHED * ctx.L_ref:
-        return k
-    if status != Status.NOT_CONVERGED:
-        return None
-    v = int(np.argmax(np.hypot(ev.gradient[:, 0], ev.gradient[:, 1])))
+    v = int(np.argmax(f))
     verts = state.mesh.topology.edges.verts
     cand = np.flatnonzero(((verts[:, 0] == v) | (verts[:, 1] == v))
                           & (lengths < ctx.opts.t1_threshold * float(lengths.mean())))
@@ -239,7 +244,7 @@ def _vanishing_edge(ctx, state, status, ev, lengths):
     return k
 
 
-def _finish(ctx, state, status, message, stab, ev, coll) -> RelaxResult:
+def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxResult:
     opts = ctx.opts
     mesh = state.mesh
     if ev is None:
@@ -254,17 +259,23 @@ def _finish(ctx, state, status, message, stab, ev, coll) -> RelaxResult:
         message = f"{message}; {note}" if message else note
     lengths = mesh.edge_lengths()
     min_edge = float(lengths.min()) if len(lengths) else float("nan")
-    k = _vanishing_edge(ctx, state, status, ev, lengths) if len(lengths) else None
-    if k is not None:
+    hint = ("; T1 transitions are off (t1=False)" if not opts.t1 else
+            "; no T1 is possible there (not two trivalent vertices between four cells)")
+    if status in (Status.NOT_CONVERGED, Status.OK) and min_edge < VANISHED * ctx.L_ref:
+        k = int(np.argmin(lengths))
         a, b = (int(x) for x in mesh.topology.edges.verts[k])
-        hint = ("; T1 transitions are off (t1=False)" if not opts.t1 else
-                "; no T1 is possible there (not two trivalent vertices between four cells)")
-        where = ("" if lengths[k] < VANISHED * ctx.L_ref else
-                 f"; the largest unbalanced force ({maxf:.2g}) is at its end")
         status = Status.SINGULAR
-        message = (f"edge ({a}, {b}) vanishes (length {float(lengths[k]):.2g}, mean "
+        message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
                    f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
-                   f"there and H grows like 1/length{where}{hint}")
+                   f"there and H grows like 1/length{hint}")
+    elif status == Status.NOT_CONVERGED and budget and len(lengths):
+        k = _sliding_edge(ctx, state, ev, lengths)
+        if k is not None:
+            a, b = (int(x) for x in mesh.topology.edges.verts[k])
+            message = (f"{message}; edge ({a}, {b}) is vanishing (length "
+                       f"{float(lengths[k]):.2g}, mean {float(lengths.mean()):.3g}) and the "
+                       f"largest unbalanced force ({maxf:.2g}) is at its end: the state slides "
+                       f"onto the perimeter's kink at zero length{hint}")
     if status in (Status.OK, Status.NOT_CONVERGED, Status.UNSTABLE):
         tangle = simple_polygons(mesh)
         if tangle:

@@ -54,8 +54,10 @@ class RelaxOptions:
         Extra Newton steps once the tolerances are met, while each gains a factor 10.
     t1 : bool
         Swap edges shorter than ``t1_threshold`` × the current mean edge length (T1
-        transitions) and keep relaxing; ``False`` freezes the topology (a vanishing edge is
-        then reported, status ``singular``).
+        transitions) and keep relaxing (the batch done at Newton's convergence also takes the
+        swappable edges below 1.3 × that, ``driver.DEFER_WIDEN``); ``False`` freezes the
+        topology (a vanished edge is then reported, status ``singular``; one the iteration
+        budget stopped on its way to zero is named in the ``not_converged`` message).
     t1_threshold, t1_new_length : float
         The swap threshold, and the new edge's length in units of the threshold.
     max_t1 : int, optional

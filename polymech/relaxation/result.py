@@ -54,7 +54,10 @@ class RelaxResult:
     timings : dict
         Seconds per stage (fire, assembly, factorization, line_search, topology, eigen, total).
     counters : dict
-        Numeric factorizations, symbolic analyses, energy+gradient and Hessian assemblies.
+        Numeric factorizations, symbolic analyses, energy+gradient and Hessian assemblies,
+        FIRE steps, Newton iterations; ``fallbacks_<reason>`` (present when non-zero): returns
+        from Newton to FIRE after a big T1/T2 batch (``big_batch``), a batch met far from the
+        basin (``far_batch``), slow progress far from it (``slow``) or a stall (``stalled``).
     linear : object or None
         The final stability check (:class:`polymech.relaxation.stability.Stability`): the
         factorization of the pinned Hessian and the solves H⁺Ξ, which the Schur moduli of the
