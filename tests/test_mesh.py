@@ -134,5 +134,5 @@ def test_voronoi_cells_follow_a_morton_curve():
     c = np.mod(m.cell_centroids() @ np.linalg.inv(m.box), 1.0) @ m.box
     d = np.linalg.norm(np.diff(c, axis=0), axis=1)
     assert np.median(d) < 2.0  # unit mean area: spacing ~1, box side 20
-    with pytest.raises(ValueError):
+    with pytest.raises(pm.errors.ParameterError):
         z_order(np.zeros((1, 2)), bits=33)

@@ -75,7 +75,7 @@ def z_order(s, bits=16) -> np.ndarray:
     """Morton keys (n,) of points ``s`` (n, 2) in the unit square: the bits of the cell of
     a 2^bits × 2^bits grid that holds each point, x and y interleaved (bits ≤ 32)."""
     if not 1 <= bits <= 32:
-        raise ValueError(f"z_order takes 1 to 32 bits per axis, got {bits}")
+        raise ParameterError(f"z_order takes 1 to 32 bits per axis, got {bits}")
     g = np.clip(np.floor(np.asarray(s, dtype=float) * 2**bits), 0, 2**bits - 1)
     g = g.astype(np.uint64)
     return _spread_bits(g[:, 0]) | (_spread_bits(g[:, 1]) << np.uint64(1))
