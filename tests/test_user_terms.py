@@ -189,12 +189,18 @@ def test_reimplementation_from_a_voronoi_start():
     a = pm.compute_moduli(builtin(mesh, p), mesh)
     b = pm.compute_moduli(reimplemented(mesh, p), mesh)
     assert a.ok and b.ok and a.n_t1 == b.n_t1 > 0
+    # the same swaps in the same order
+    assert [r["cells"] for r in a.relax.t1_events] == [r["cells"] for r in b.relax.t1_events]
     assert abs(b.energy - a.energy) <= 1e-12 * abs(a.energy)
     assert _rel(np.sort(b.mesh.cell_areas()), np.sort(a.mesh.cell_areas())) < 1e-12
     assert _rel(np.sort(b.mesh.cell_perimeters()), np.sort(a.mesh.cell_perimeters())) < 1e-12
+    # the user terms' force scale is their own estimate (here 2.6 against the built-in 7.2):
+    # FIRE hands over a step apart, and the converged states differ at ~1e-8 along soft
+    # directions that keep every area and perimeter, which moves C by ~1e-8 (a wrong
+    # derivative moves it by O(1); the derivatives themselves are compared to 1e-12 above)
     for k in ("affine", "relaxed"):
         assert _rel(_mandel_eigenvalues(getattr(b, k).C),
-                    _mandel_eigenvalues(getattr(a, k).C)) < 1e-12
+                    _mandel_eigenvalues(getattr(a, k).C)) < 1e-6
 
 
 # ---------------------------------------------------------------- gallery: finite differences

@@ -470,9 +470,11 @@ class UserTerm(EnergyTerm):
 
     def force_scale(self, mesh) -> np.ndarray:
         """Per-element force scale at the state of ``mesh``, (n,): the largest corner force
-        plus the energy over the shortest side, |E|/L (nonzero at critical points too). The
-        relaxation takes its rounding floor and FIRE hand-over from it, as it takes K(|A| +
-        |A0|)L and Γ(P + |P0|) from the built-in terms."""
+        plus the energy over the mean side, |E|/L̄ (nonzero at critical points too; over the
+        shortest side instead, the short edges of a raw Voronoi tissue made it 50 × the
+        built-in terms' scale for the same energy, and the relaxation took other decisions).
+        The relaxation takes its rounding floor and FIRE hand-over from it, as it takes
+        K(|A| + |A0|)L and Γ(P + |P0|) from the built-in terms."""
         topo = mesh.topology
         Yall = mesh.corner_positions()
         if self.support == "cells":
@@ -488,7 +490,7 @@ class UserTerm(EnergyTerm):
             Y = Yall[pos]
             Yc = Y - Y.mean(axis=1, keepdims=True)
             e, g = self._evaluate(1, Yc, ids, self._params(ids))
-            side = np.linalg.norm(np.roll(Yc, -1, axis=1) - Yc, axis=2).min(axis=1)
+            side = np.linalg.norm(np.roll(Yc, -1, axis=1) - Yc, axis=2).mean(axis=1)
             with np.errstate(divide="ignore", invalid="ignore"):
                 s = np.hypot(g[..., 0], g[..., 1]).max(axis=1) + np.abs(e) / side
             out[ids] = np.where(np.isfinite(s), s, 0.0)
