@@ -54,7 +54,6 @@ class Context:
         self.n_newton = 0
         self.n_fire = 0
         self.n_curvature_steps = 0
-        self.n_fallbacks = 0
         self.n_neg_start = None
         self.fold_counts = {}  # edge id → Newton trials refused because it would turn over
         self.forced_t1 = []  # edges to swap at the next topology change whatever their length
@@ -80,6 +79,11 @@ class Context:
         self.timings["assembly"] += time.perf_counter() - t0
         self.counters["hessian" if order >= 2 else "energy_gradient"] += 1
         return ev
+
+    @property
+    def n_fallbacks(self) -> int:
+        """Returns from Newton to FIRE so far (the ``fallbacks_<reason>`` counters)."""
+        return sum(v for k, v in self.counters.items() if k.startswith("fallbacks_"))
 
     def metrics(self, state, ev):
         """(max vertex force, max |σ| over the relaxed box modes, stress (3,) or None)."""

@@ -115,8 +115,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         if out.kind == "topology":
             n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
             forced, ctx.forced_t1 = ctx.forced_t1, []
-            widen = _widen(opts) if ctx.at_convergence else 1.0
-            ctx.at_convergence = False
+            at_convergence, ctx.at_convergence = ctx.at_convergence, False
+            widen = _widen(opts) if at_convergence else 1.0
             new = topology.apply(state, opts, ctx.tlog, ctx.timings, forced, widen=widen)
             if new is None and forced:  # a turning edge that cannot be swapped: go on without
                 ctx.unswappable.update(forced)
@@ -134,9 +134,9 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             # in a relaxation that began with FIRE): the topology has not settled, and Newton's
             # long steps there keep shrinking edges (10⁴ cells, seed 2: 9 and 11 Newton
             # iterations at forces ~1, a T1 batch each, before the slow exit) — FIRE again
-            far = (widen == 1.0 and use_fire and out.evaluation is not None
-                   and ctx.metrics(state, out.evaluation)[0] > FIRE_HANDOVER * ctx.force_scale)
             big = batch > BIG_BATCH * state.mesh.n_cells
+            far = (not big and not at_convergence and use_fire and out.evaluation is not None
+                   and ctx.metrics(state, out.evaluation)[0] > FIRE_HANDOVER * ctx.force_scale)
             if (big or far) and ctx.n_fallbacks < MAX_FALLBACKS:
                 _fallback(ctx, "big_batch" if big else "far_batch")
                 phase, fire_budget = "fire", FALLBACK_STEPS
@@ -204,7 +204,6 @@ def _widen(opts) -> float:
 
 def _fallback(ctx, reason):
     """Count a fall-back from Newton to FIRE (``counters['fallbacks_<reason>']``)."""
-    ctx.n_fallbacks += 1
     key = f"fallbacks_{reason}"
     ctx.counters[key] = ctx.counters.get(key, 0) + 1
 
