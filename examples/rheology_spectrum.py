@@ -29,9 +29,15 @@ P0S = [3.5, 3.7, 3.75, 3.85, 4.0]
 
 
 def low_slope(res, name="G", decades=2):
-    """Slope of log G″ against log ω over the lowest ``decades`` of the grid."""
+    """Slope of log G″ against log ω over the lowest ``decades`` of the grid, below a tenth
+    of the slowest relaxation rate: a sum of Maxwell modes g ωτ/(1 + ω²τ²) is ∝ ω only for
+    ωτ ≪ 1 (a mode at rate 0.012 bends the slope over [1e-4, 1e-2] to 0.98)."""
     om = np.asarray(res.omega)
-    sel = om <= om.min() * 10 ** decades
+    top = om.min() * 10 ** decades
+    rate = float(res.slowest_rate)
+    if np.isfinite(rate) and rate > 0:
+        top = min(top, 0.1 * rate)
+    sel = om <= top
     loss = res.loss[name][sel]
     if (loss <= 0).any() or sel.sum() < 2:
         return float("nan")

@@ -114,6 +114,9 @@ class Evaluation:
         ∂E/∂e (= area × stress σ in Voigt form).
     d2E_de2 : ndarray (3, 3) or None
         ∂²E/∂e² with vertices carried affinely (= area × C_aff).
+    cell_areas : ndarray (C,) or None
+        Signed cell areas, when asked for (``areas=True``) and the model has a cell term:
+        the shoelace areas its terms computed anyway.
     """
 
     energy: float
@@ -124,6 +127,7 @@ class Evaluation:
     d2E_de2: np.ndarray | None = None
     _full_pattern: object = field(default=None, repr=False, compare=False)
     _hessian: sp.csr_matrix | None = field(default=None, repr=False, compare=False)
+    cell_areas: np.ndarray | None = None
 
     @property
     def hessian(self):
@@ -375,6 +379,7 @@ class Assembler:
         for t in s.terms:
             t.local(block, out, order)
             self.term_calls[t.name] = self.term_calls.get(t.name, 0) + 1
+        out.geometry = block
         return out
 
     def energy(self, corners) -> float:
@@ -465,7 +470,7 @@ class Assembler:
             diag += np.bincount(gdofs, vals, minlength=self.n_dof)
         return diag, d2E
 
-    def evaluate(self, corners, order=2, mixed=True, reference=None) -> Evaluation:
+    def evaluate(self, corners, order=2, mixed=True, reference=None, areas=False) -> Evaluation:
         """Energy, gradient and (order 2) the Hessian, Ξ, ∂E/∂e and ∂²E/∂e².
 
         Parameters
@@ -477,6 +482,9 @@ class Assembler:
             Also compute ∂E/∂e and (order 2) Ξ and ∂²E/∂e².
         reference : ndarray (nnz, 2), optional
             Corners X that the strain acts on (y = (I + e) X + u); default the current ones.
+        areas : bool
+            Also return the cell areas (:attr:`Evaluation.cell_areas`; None for a model of
+            edge terms only): the FIRE phase's inversion check at no extra pass.
         """
         self.counts["hessian" if order >= 2 else "gradient"] += 1
         if order >= 2 and self._pattern is None:
@@ -488,6 +496,9 @@ class Assembler:
         xi = np.zeros((n, 3)) if (mixed and order >= 2) else None
         dE = np.zeros(3) if mixed else None
         d2E = np.zeros((3, 3)) if (mixed and order >= 2) else None
+        cell_areas = None
+        if areas and any(s.support == "cells" for s in self.sets):
+            cell_areas = np.empty(self.topology.n_cells)
         for gi, group in enumerate(self._groups()):
             size, members = group
             buf = self._buffer(size) if order >= 2 else None
@@ -502,6 +513,8 @@ class Assembler:
                 loc = self._local(s, Y, s.ids[lo:hi], order)
                 energy += float(loc.energy.sum())
                 gvals[glo:ghi] = loc.gradient.ravel()
+                if cell_areas is not None and s.support == "cells":
+                    cell_areas[s.ids[lo:hi]] = loc.geometry.A
                 if order >= 2:  # packed (P, nb), in place in the group buffer
                     loc.assemble(out=buf[off:off + (hi - lo) * packed_layout(m).P])
                 if mixed:
@@ -537,7 +550,7 @@ class Assembler:
         if d2E is not None:
             d2E = 0.5 * (d2E + d2E.T)
         return Evaluation(energy, grad.reshape(-1, 2), upper, xi, dE, d2E,
-                          self._full_pattern if order >= 2 else None)
+                          self._full_pattern if order >= 2 else None, cell_areas=cell_areas)
 
 
 def fixed_dofs(mesh) -> np.ndarray:

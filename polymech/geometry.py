@@ -53,6 +53,29 @@ def _cross(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
+def lengths(v):
+    """|v| of 2-vectors ``v`` (..., 2) → (...): √(x² + y²), computed in place.
+
+    Not ``np.hypot``: its guard against overflow (|v| beyond ~1e154) costs 8 × as much here
+    (1.4 ms against 0.18 ms for 6·10⁴ vectors), and the two agree to rounding (≤ 1 ulp)."""
+    x, y = v[..., 0], v[..., 1]
+    s = x * x
+    s += y * y
+    return np.sqrt(s, out=s)
+
+
+def rowsum(a):
+    """Sum over the last, short axis of ``a`` (..., k): ``a.sum(axis=-1)`` reduces a short
+    axis pairwise per row, 3.5 × slower than einsum's loop (k = 6, 3000 rows)."""
+    return np.einsum("...k->...", a)
+
+
+def _cross_sum(a, b):
+    """Σ_i a_i × b_i over the corners of each polygon, (n, k, 2) → (n,)."""
+    return (np.einsum("...k,...k->...", a[..., 0], b[..., 1])
+            - np.einsum("...k,...k->...", a[..., 1], b[..., 0]))
+
+
 def csr_area(corners, offsets, nxt=None):
     """Signed areas of the CSR polygons ``corners`` (nnz, 2) / ``offsets`` (C+1,) → (C,),
     each cell centred first (no loss of digits far from the origin)."""
@@ -71,7 +94,7 @@ def polygon_centroid(Y):
     Yc = Y - m
     Yn = nxt(Yc)
     w = _cross(Yc, Yn)
-    A = 0.5 * w.sum(axis=-1)
+    A = 0.5 * rowsum(w)
     c = ((Yc + Yn) * w[..., None]).sum(axis=-2) / (6.0 * A[..., None])
     return c + m[..., 0, :]
 
@@ -89,7 +112,7 @@ def prv(Y):
 def polygon_area(Y):
     """Signed areas of polygons ``Y`` (n, k, 2) → (n,)."""
     Y = centred(Y)
-    return 0.5 * _cross(Y, nxt(Y)).sum(axis=-1)
+    return 0.5 * _cross_sum(Y, nxt(Y))
 
 
 def polygon_area_gradient(Y):
@@ -105,8 +128,7 @@ def edge_vectors(Y):
 
 def polygon_perimeter(Y):
     """Perimeters, (n,)."""
-    e = edge_vectors(Y)
-    return np.hypot(e[..., 0], e[..., 1]).sum(axis=-1)
+    return rowsum(lengths(edge_vectors(Y)))
 
 
 def polygon_perimeter_gradient(t):
@@ -140,20 +162,20 @@ class Block:
             v = nxt(self.Y) - self.Y
         elif name == "L":
             e = self.e
-            v = np.hypot(e[..., 0], e[..., 1])
+            v = lengths(e)
         elif name == "t":  # a zero-length side has no tangent: 0 (its subgradient's centre)
             L = self.L
             v = self.e / np.where(L > 0, L, 1.0)[..., None]
         elif name == "inv_L":
             L = self.L
             v = np.where(L > 0, 1.0 / np.where(L > 0, L, 1.0), 0.0)
-        elif name == "A":
+        elif name == "A":  # shoelace about the first corner: as exact as about the mean
             Yc = self.Yc
-            v = 0.5 * _cross(Yc, nxt(Yc)).sum(axis=-1)
+            v = 0.5 * _cross_sum(Yc, nxt(Yc))
         elif name == "gA":
             v = polygon_area_gradient(self.Y)
         elif name == "P":
-            v = self.L.sum(axis=-1)
+            v = rowsum(self.L)
         elif name == "gP":
             v = polygon_perimeter_gradient(self.t)
         elif name == "nu":

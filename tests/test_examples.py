@@ -89,7 +89,7 @@ def test_rheology_spectrum_example_runs(tmp_path, capsys):
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
     for r in rows:
         assert r["max_error_estimate"] <= 1e-8
-        assert abs(r["low_frequency_loss_slope"] - 1) < 0.02  # G″ ∝ ω: no coupled zero mode
+        assert abs(r["low_frequency_loss_slope"] - 1) < 0.005  # G″ ∝ ω below the slowest rate
         if r["p0"] == 3.5:
             assert r["G_relaxed"] > 0.01 and r["crossover"] == []
         else:

@@ -161,7 +161,7 @@ class PolygonMesh:
         """Cell perimeters, (C,)."""
         y = self.corner_positions()
         d = y[self.topology.next_corner] - y
-        return np.add.reduceat(np.hypot(d[:, 0], d[:, 1]), self.offsets[:-1])
+        return np.add.reduceat(geo.lengths(d), self.offsets[:-1])
 
     def cell_centroids(self) -> np.ndarray:
         """Area centroids of the (unwrapped) cells, (C, 2)."""
@@ -192,7 +192,7 @@ class PolygonMesh:
         L = self._cache.get("edge_lengths")
         if L is None:
             d = self.edge_vectors()
-            L = np.hypot(d[:, 0], d[:, 1])
+            L = geo.lengths(d)
             L.flags.writeable = False
             self._cache["edge_lengths"] = L
         return L

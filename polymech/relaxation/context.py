@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from ..geometry import lengths
 from .topology import TopologyLog
 
 
@@ -69,13 +70,14 @@ class Context:
         self.ftol = max(self.opts.force_tol, f_floor)
         self.stol = max(self.opts.stress_tol, s_floor)
 
-    def evaluate(self, state, order=2, mixed=None):
+    def evaluate(self, state, order=2, mixed=None, areas=False):
         """Energy and derivatives at ``state``, timed and counted; ``mixed`` (default: at
-        order 2, or when periodic) adds the strain derivatives (box gradient, stress, Ξ)."""
+        order 2, or when periodic) adds the strain derivatives (box gradient, stress, Ξ),
+        ``areas`` the cell areas."""
         t0 = time.perf_counter()
         if mixed is None:
             mixed = order >= 2 or state.mesh.periodic
-        ev = state.assembler.evaluate(state.corners(), order=order, mixed=mixed)
+        ev = state.assembler.evaluate(state.corners(), order=order, mixed=mixed, areas=areas)
         self.timings["assembly"] += time.perf_counter() - t0
         self.counters["hessian" if order >= 2 else "energy_gradient"] += 1
         return ev
@@ -87,7 +89,7 @@ class Context:
 
     def metrics(self, state, ev):
         """(max vertex force, max |σ| over the relaxed box modes, stress (3,) or None)."""
-        f = np.hypot(ev.gradient[:, 0], ev.gradient[:, 1])
+        f = lengths(ev.gradient)
         maxf = float(f.max()) if len(f) else 0.0
         stress = ev.dE_de / state.mesh.area() if (state.mesh.periodic
                                                   and ev.dE_de is not None) else None

@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 from .. import linalg
+from .. import geometry as geo
 from ..errors import MeshError, ParameterError
 from ..mesh.changes import t1_candidates
 from ..mesh.validate import check_simple
@@ -87,7 +88,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
     state = State(model, mesh, opts.box)
     max_t1 = opts.max_t1 if opts.max_t1 is not None else 10 * mesh.n_cells
     ev0 = ctx.evaluate(state, 1)
-    f0 = float(np.hypot(ev0.gradient[:, 0], ev0.gradient[:, 1]).max())
+    f0 = float(geo.lengths(ev0.gradient).max())
     use_fire = opts.first_order == "fire" or (
         opts.first_order == "auto" and f0 > 1e-2 * ctx.force_scale)
     phase = "fire" if use_fire else "newton"
@@ -228,7 +229,7 @@ def _sliding_edge(ctx, state, ev, lengths):
     with its full tension whatever its length (the perimeter's kink at zero length), so the
     unbalanced force of a state sliding onto that kink sits there, at any length the
     iteration limit happens to stop it."""
-    f = np.hypot(ev.gradient[:, 0], ev.gradient[:, 1])
+    f = geo.lengths(ev.gradient)
     if not len(f) or len(f) != state.mesh.n_vertices or f.max() <= ctx.ftol:
         return None
     v = int(np.argmax(f))

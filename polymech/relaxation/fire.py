@@ -18,8 +18,10 @@ max force is below ``FIRE_HANDOVER`` × the model's force scale.
   the energy falls.
 * Safety: a step never moves a vertex by more than 5 % of the mean edge length nor by more
   than a quarter of its shortest edge (a short edge then shrinks through the T1 threshold
-  instead of turning over); a step that would invert a cell or turn an edge around is not
-  taken (T1s due are done first, else the time step is halved and the velocities zeroed).
+  instead of turning over: no edge can turn around in one step); a step that would invert a
+  cell is not taken (T1s due are done first, else the time step is halved and the velocities
+  zeroed). The inversion check reads the areas off the trial's energy evaluation, which is
+  the next step's (one pass over the corners, not two).
 * Topology checks: every ``check_interval`` steps, after a refused step, and at once when an
   edge falls below a quarter of the T1 threshold (:data:`~polymech.relaxation.topology.URGENT`;
   with the per-step cap above an edge needs at least two steps for that). Checking whenever
@@ -33,6 +35,7 @@ import time
 
 import numpy as np
 
+from ..geometry import lengths
 from ..tolerances import FIRE_HANDOVER, FIRE_QUIET
 from . import topology
 from .newton import Outcome
@@ -121,7 +124,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     f_hand = FIRE_HANDOVER * ctx.force_scale
     out = None
     for it in range(budget):
-        maxf = float(np.hypot(ev.gradient[:, 0], ev.gradient[:, 1]).max())
+        maxf = float(lengths(ev.gradient).max())
         ctx.n_fire += 1
         ctx.record("fire", state, ev.energy, maxf, 0.0)
         if maxf <= ctx.ftol or (handover and quiet >= FIRE_QUIET and maxf < f_hand):
@@ -142,7 +145,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             if v.any():
                 state = state.moved(state.apply(Step(-0.5 * dt * v * sv, np.zeros(3))))
             v[:] = 0.0
-        v[(f * v).sum(axis=1) < 0] = 0.0  # local damping (see the module docstring)
+        v[np.einsum("ij,ij->i", f, v) < 0] = 0.0  # local damping (see the module docstring)
         v += dt * f
         if P > 0:
             nf, nv = np.sqrt(_dot(f, f)), np.sqrt(_dot(v, v))
@@ -151,25 +154,34 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         du = dt * sv * v
         mesh = state.mesh
         starts, vedges = mesh.topology.vertex_edges
-        d_old, L_old = mesh.edge_vectors(), mesh.edge_lengths()  # cached: last step's trial
+        L_old = mesh.edge_lengths()  # cached: last step's trial
         lmin = np.minimum.reduceat(L_old[vedges], starts)
         cap = np.minimum(LOCAL_MOVE * lmin, MAX_MOVE * ctx.L_ref)
-        dn = np.hypot(du[:, 0], du[:, 1])
+        dn = lengths(du)
         over = dn > cap
         if over.any():
             du[over] *= (cap[over] / dn[over])[:, None]
         trial = mesh.with_geometry(mesh.vertices + du)  # its edges and areas are cached
-        d_new, L_new = trial.edge_vectors(), trial.edge_lengths()
-        bad = bool(((d_old * d_new).sum(axis=1) <= 0).any() or (trial.cell_areas() <= 0).any())
-        urgent = bool(L_new.min() < topology.URGENT * thr)
-        if not bad and L_new.min() < VANISHING * ctx.L_ref and not (
+        # No edge turns over in this step: each of its ends moves at most LOCAL_MOVE × its
+        # length, so e_old · e_new ≥ (1 − 2 LOCAL_MOVE) L² > 0. A cell can still invert.
+        L_min = float(trial.edge_lengths().min())
+        urgent = L_min < topology.URGENT * thr
+        scheduled = (it + 1) % opts.check_interval == 0
+        ev_trial = None
+        if scheduled or urgent:  # a topology check follows: the areas from the mesh
+            bad = bool((trial.cell_areas() <= 0).any())
+        else:  # the trial's evaluation is the next step's, and it carries the areas
+            ev_trial = ctx.evaluate(state.moved(trial), 1, mixed=False, areas=True)
+            A = ev_trial.cell_areas if ev_trial.cell_areas is not None else trial.cell_areas()
+            bad = bool((A <= 0).any())
+        if not bad and L_min < VANISHING * ctx.L_ref and not (
                 changes_on and topology.pending(state.moved(trial), opts)):
             # an edge vanishing where no T1 can take it: the phase cannot go on (the driver
             # and Newton diagnose the singular state)
             state = state.moved(trial)
             out = Outcome("vanishing", state, ctx.evaluate(state, 1))
             break
-        due = (it + 1) % opts.check_interval == 0 or bad or urgent
+        due = scheduled or bad or urgent
         if not bad:
             state = state.moved(trial)
             quiet += 1
@@ -207,7 +219,10 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         n_bad = 0
         if len(box_modes) and (it + 1) % BOX_EVERY == 0:
             state = affine_box_step(state, ctx, box_modes)
-        ev = ctx.evaluate(state, 1, mixed=False)
+        if ev_trial is not None and state.mesh is trial:
+            ev = ev_trial
+        else:  # a topology change or a box step moved the state
+            ev = ctx.evaluate(state, 1, mixed=False)
     if out is None:
         out = Outcome("budget", state, ev)
     ctx.timings["fire"] += time.perf_counter() - t_phase
