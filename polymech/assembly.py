@@ -42,7 +42,7 @@ import scipy.sparse as sp
 from .box import strain_displacements
 from .energy.base import Local, packed_layout
 from .errors import ParameterError
-from .geometry import Block, centred
+from .geometry import Block, centred, gather
 
 #: elements per chunk: small enough that the Hessian entries of one chunk (packed, element-last)
 #: land in a part of the CSR data that stays in cache (10⁵ Voronoi cells, Morton-ordered:
@@ -388,7 +388,8 @@ class Assembler:
         e = 0.0
         for s in self.sets:
             for lo, hi in s.chunks():
-                e += float(self._local(s, corners[s.pos[lo:hi]], s.ids[lo:hi], 0).energy.sum())
+                Y = gather(corners, s.pos[lo:hi])
+                e += float(self._local(s, Y, s.ids[lo:hi], 0).energy.sum())
         return e
 
     def energy_change(self, corners, dcorners) -> float:
@@ -397,8 +398,8 @@ class Assembler:
         d = 0.0
         for s in self.sets:
             for lo, hi in s.chunks():
-                Y = corners[s.pos[lo:hi]]
-                dY = dcorners[s.pos[lo:hi]]
+                Y = gather(corners, s.pos[lo:hi])
+                dY = gather(dcorners, s.pos[lo:hi])
                 dY = dY - dY.mean(axis=1, keepdims=True)
                 for t in s.terms:
                     d += float(t.change(Y, dY, s.ids[lo:hi]).sum())
@@ -426,7 +427,7 @@ class Assembler:
                     rows = np.flatnonzero(sel[ec[:, 0]] | ((ec[:, 1] >= 0) & sel[ec[:, 1]]))
             for lo in range(0, len(rows), CHUNK):
                 r = rows[lo:lo + CHUNK]
-                arr[s.ids[r]] += self._local(s, corners[s.pos[r]], s.ids[r], 0).energy
+                arr[s.ids[r]] += self._local(s, gather(corners, s.pos[r]), s.ids[r], 0).energy
         return out
 
     def cell_energies(self, corners, cells=None) -> np.ndarray:
@@ -453,7 +454,7 @@ class Assembler:
             for (si, lo, hi, off), (glo, ghi) in zip(group[1], self._group_dof_ranges(group)):
                 s = self.sets[si]
                 m = s.m
-                Y = corners[s.pos[lo:hi]]
+                Y = gather(corners, s.pos[lo:hi])
                 nb = hi - lo
                 loc = self._local(s, Y, s.ids[lo:hi], 2)
                 h = loc.assemble()  # packed (P, nb)
@@ -509,7 +510,7 @@ class Assembler:
             for (si, lo, hi, off), (glo, ghi) in zip(members, self._group_dof_ranges(group)):
                 s = self.sets[si]
                 m = s.m
-                Y = corners[s.pos[lo:hi]]
+                Y = gather(corners, s.pos[lo:hi])
                 loc = self._local(s, Y, s.ids[lo:hi], order)
                 energy += float(loc.energy.sum())
                 gvals[glo:ghi] = loc.gradient.ravel()
@@ -518,7 +519,7 @@ class Assembler:
                 if order >= 2:  # packed (P, nb), in place in the group buffer
                     loc.assemble(out=buf[off:off + (hi - lo) * packed_layout(m).P])
                 if mixed:
-                    X = Y if reference is None else reference[s.pos[lo:hi]]
+                    X = Y if reference is None else gather(reference, s.pos[lo:hi])
                     nb = hi - lo
                     dX = strain_displacements(centred(X)).reshape(nb, 2 * m, 3)
                     dE += loc.gradient.reshape(-1) @ dX.reshape(-1, 3)

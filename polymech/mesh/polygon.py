@@ -130,7 +130,7 @@ class PolygonMesh:
         """Unwrapped corner positions, (nnz, 2) (read-only; computed once per mesh)."""
         y = self._cache.get("corners")
         if y is None:
-            y = self.vertices[self.indices]
+            y = geo.gather(self.vertices, self.indices)
             if self.periodic:
                 y += self.topology.image_shift(self.box)
             y.flags.writeable = False
@@ -182,7 +182,7 @@ class PolygonMesh:
         if d is None:
             y = self.corner_positions()
             p = self.topology.edges.pos
-            d = y[p[:, 1]] - y[p[:, 0]]
+            d = geo.gather(y, p[:, 1]) - geo.gather(y, p[:, 0])
             d.flags.writeable = False
             self._cache["edge_vectors"] = d
         return d

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..box import deformation_gradient
 from ..errors import ParameterError
+from ..geometry import gather
 from ..linalg import constrain
 from ..linalg.sparse import sym_matvec
 
@@ -98,8 +99,11 @@ class State:
 
     def dcorners(self, step: Step):
         """Corner displacements (nnz, 2) of a step."""
+        du = gather(step.du, self.mesh.indices)
+        if not step.de.any():
+            return du
         Fm = deformation_gradient(step.de) - np.eye(2)
-        return self.corners() @ Fm.T + step.du[self.mesh.indices]
+        return self.corners() @ Fm.T + du
 
     def apply(self, step: Step):
         """The mesh after ``step`` (same topology)."""
