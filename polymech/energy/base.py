@@ -143,9 +143,7 @@ class Local:
         for coef, J in self._templates:
             h += J[lay.iu, lay.ju][:, None] * coef
         if self._D is not None:
-            band = np.concatenate([self._D.reshape(4 * m, n)[lay.band_D],
-                                   self._U.reshape(4 * m, n)[lay.band_U]])
-            h[lay.band_target] += band
+            _add_band(h, self._D, self._U, off, m)
         if self._dense is not None:
             h += self._dense.reshape(n, M, M)[:, lay.iu, lay.ju].T
         self._packed = h
@@ -162,6 +160,23 @@ class Local:
         """The summed local Hessians element-first, (n, m, 2, m, 2) (unpacked)."""
         m = self.m
         return np.moveaxis(self.full().reshape(m, 2, m, 2, self.n), -1, 0)
+
+
+def _add_band(h, D, U, off, m):
+    """h (P, n) += the band: per row I = 2i + a of corner i, the diagonal block's entries
+    (2i + b ≥ I) at packed I's offset + b − a, block (i, i+1) at + 2 + b − a, and on corner 0's
+    rows the wrap-around block (0, m − 1) = U[m − 1]ᵀ at + 2(m − 1) + b − a. Slice adds of
+    rows (a gathered copy and a fancy ``+=`` of the whole band cost 2.5 × as much)."""
+    for i in range(m):
+        o0, o1 = off[2 * i], off[2 * i + 1]
+        h[o0:o0 + 2] += D[i, 0]
+        h[o1] += D[i, 1, 1]
+        if i + 1 < m:
+            h[o0 + 2:o0 + 4] += U[i, 0]
+            h[o1 + 1:o1 + 3] += U[i, 1]
+    k = 2 * (m - 1)
+    h[off[0] + k:off[0] + k + 2] += U[m - 1, :, 0]
+    h[off[1] + k - 1:off[1] + k + 1] += U[m - 1, :, 1]
 
 
 class PackedLayout:
