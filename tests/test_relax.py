@@ -122,11 +122,16 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
     ctx = Context(opts, Factorizer(), mesh, model)
     out = newton(State(model, mesh, True), ctx, slow_exit=False)
     assert out.kind in ("stalled", "budget") and ctx.n_newton > NEWTON_SLOW
-    # in a relaxation: FIRE cut short (5 steps), the slow Newton phase hands back to FIRE
-    r = pm.relax(model, mesh, first_order="fire", fire_max_iter=5)
+    # in a relaxation: FIRE cut short (2 steps), the slow Newton phase hands back to FIRE
+    r = pm.relax(model, mesh, first_order="fire", fire_max_iter=2)
     assert r.status == "ok", r.message
-    assert r.n_fire > 5
-    # each way back to FIRE is counted: here Newton, started far from the basin, is slow and
-    # meets a T1 batch there (the topology has not settled: FIRE again, not a restart)
+    assert r.n_fire > 2
+    reasons = {"big_batch", "far_batch", "slow", "stalled"}
+    assert {k[len("fallbacks_"):] for k in r.counters if k.startswith("fallbacks_")} <= reasons
+    # each way back to FIRE is counted by its reason (which ones a path meets depends on the
+    # path: cut after 2 FIRE steps Newton is slow, after 20 it meets a T1 batch far from the
+    # basin — the topology has not settled: FIRE again, not a restart)
     assert r.counters.get("fallbacks_slow", 0) >= 1
+    r = pm.relax(model, mesh, first_order="fire", fire_max_iter=20)
+    assert r.status == "ok", r.message
     assert r.counters.get("fallbacks_far_batch", 0) >= 1

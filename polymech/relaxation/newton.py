@@ -12,8 +12,10 @@ steps are accepted on the ratio of actual to predicted energy decrease, the actu
 computed per element without cancellation, so the ratio stays meaningful down to forces of
 1e-12. Where the model is exact (|ρ − 1| < ``NEWTON_EXACT``), the forces are far above the
 tolerance and the damped matrix was definite, μ falls 10× (quadratic convergence); else by
-at most 3×. A refused step is first halved (twice at most) before μ is raised, and no step
-carries a rigid translation (an exact zero mode); steps that invert a cell or make one self-intersecting are rejected. Once the tolerances are met a few polishing
+at most 3×. Steps that invert a cell or make one self-intersecting are rejected. A refused
+step (too little decrease, an inverted or folded cell) is first halved (twice at most,
+far from the tolerance) before μ is raised, and no step carries a rigid translation (an
+exact zero mode). Once the tolerances are met a few polishing
 steps take the state to rounding level (moduli at a residual stress σ are off by O(σ)).
 
 The phase ends with an :class:`Outcome`: ``converged`` (hand over to the stability check),
@@ -223,11 +225,16 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
         Y = state.corners()
         inverted, folds = _refused(state, Y + dY)
         if inverted or folds:
-            ctx.timings["line_search"] += time.perf_counter() - t0
             for c, i, j in folds:
                 e = _turning_edge(state.mesh, c, i, j)
                 if e is not None:
                     ctx.fold_counts[e] = ctx.fold_counts.get(e, 0) + 1
+            # far from the tolerance, the halved step first (same matrix): at 10^4 cells a
+            # fifth of the factorizations were a larger damping after such a refusal
+            half = _backtrack(state, ev, step, Y) if far else None
+            ctx.timings["line_search"] += time.perf_counter() - t0
+            if half is not None:
+                return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised
             mu *= 4.0
             nu = 2.0
             continue
