@@ -65,6 +65,15 @@ def test_squeezed_polygon_is_reduced_to_a_triangle_and_removed(k):
     _valid(new.mesh)
     for r in squeeze:
         assert np.isfinite(r["energy_change"])
+    # the squeezing swaps alone: their energy changes (from the four cells of each swap) sum
+    # to the whole tissue's
+    tlog = topology.TopologyLog()
+    sq_mesh, sq_model, changed = topology._squeeze(mesh, model, opts, tlog,
+                                                   np.arange(mesh.n_cells))
+    assert changed and len(tlog.t1) == k - 3
+    assert sq_mesh.topology.sides[c] == 3
+    dE = sq_model.energy(sq_mesh) - model.energy(mesh)
+    assert abs(sum(r["energy_change"] for r in tlog.t1) - dE) <= 1e-12 * abs(model.energy(mesh))
 
 
 def test_relaxation_with_t2_keeps_books_and_parameters():

@@ -306,15 +306,18 @@ class _LazyCells:
         alive[list(drop)] = False
         sides[~alive] = 0
         offsets = np.concatenate([[0], np.cumsum(sides)])
-        indices = np.empty(offsets[-1], dtype=np.int64)
-        images = np.empty((offsets[-1], 2), dtype=np.int64)
         keep = alive.copy()
         keep[list(self.edited)] = False
         cell = m.topology.cell_of_corner
         src = np.flatnonzero(keep[cell])
         dst = offsets[cell[src]] + (src - m.offsets[cell[src]])
-        indices[dst] = m.indices[src]
-        images[dst] = m.images[src]
+        # every new corner's old position (0 for the edited cells', written below): one 1-D
+        # scatter, then gathers of whole rows by np.take (fancy row indexing of the (nnz, 2)
+        # images cost ~6 × as much)
+        where = np.zeros(offsets[-1], dtype=np.int64)
+        where[dst] = src
+        indices = np.take(m.indices, where)
+        images = np.take(m.images, where, axis=0)
         for c, lst in self.edited.items():
             if not alive[c]:
                 continue

@@ -41,29 +41,28 @@ class TopologyLog:
         return len(self.t2)
 
 
-def _orig(cell_ids, cells):
-    """Start-mesh ids of current cell ids (−1, the outside of a patch, stays −1)."""
-    return tuple(int(cell_ids[c]) if c >= 0 else -1 for c in cells)
-
-
 def t1_threshold(mesh, opts) -> float:
     """Absolute T1 threshold: ``opts.t1_threshold`` × the current mean edge length (a
     uniformly shrinking or growing tissue triggers nothing)."""
     return opts.t1_threshold * float(np.mean(mesh.edge_lengths()))
 
 
-def _squeeze_cands(mesh, opts):
-    """Polygons of four or more sides whose area fell below the T2 area (× the mean cell
-    area), smallest first: cells squeezed flat with finite edges (seen near the rigidity
-    transition, p0 ≈ 3.9, where a small cell gains perimeter by thinning into a sliver). T2
-    removes triangles only; these are first reduced to a triangle (:func:`_squeeze`)."""
+def _squeeze_swaps(mesh, opts):
+    """(cell, edge) pairs: polygons of four or more sides whose area fell below the T2 area
+    (× the mean cell area), smallest first, each with its shortest swappable side — cells
+    squeezed flat with finite edges (seen near the rigidity transition, p0 ≈ 3.9, where a
+    small cell gains perimeter by thinning into a sliver). T2 removes triangles only; these
+    are first reduced to a triangle (:func:`_squeeze`)."""
     areas = mesh.cell_areas()
     a = float(np.mean(np.abs(areas)))
     topo = mesh.topology
     cand = np.flatnonzero((areas < opts.t2_area * a) & (topo.sides > 3))
-    cand = [c for c in cand[np.argsort(areas[cand])]  # those with a swappable edge
-            if len(changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c)))]
-    return np.asarray(cand, dtype=np.int64)
+    out = []
+    for c in cand[np.argsort(areas[cand])]:
+        edges = changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c))
+        if len(edges):
+            out.append((int(c), int(edges[0])))
+    return out
 
 
 def _sides_of(mesh, c):
@@ -71,34 +70,54 @@ def _sides_of(mesh, c):
     return mesh.topology.edges.side[mesh.offsets[c]:mesh.offsets[c + 1]]
 
 
+#: rounds of squeezing swaps in one topology step (each takes one side off each polygon)
+SQUEEZE_ROUNDS = 16
+
+
 def _squeeze(mesh, model, opts, tlog, cell_ids):
-    """Reduce every squeezed polygon (:func:`_squeeze_cands`) to a triangle by T1 swaps of
-    its shortest swappable edge, one at a time (a handful of cells: each swap is its own
-    batch), so that the T2 step that follows removes it. The swaps are T1 records like any
-    other (their ``squeeze`` key names the cell). Returns (mesh, model, changed)."""
+    """Reduce every squeezed polygon (:func:`_squeeze_swaps`) to a triangle by T1 swaps of
+    its shortest swappable side, so that the T2 step that follows removes it: one swap per
+    polygon and round, the polygons of a round in one batch (one rebuild of the mesh, not
+    one per swap: at 10⁵ cells a rebuild and the edge table cost ~100 ms). The swaps are
+    T1 records like any other (their ``squeeze`` key names the cell). Returns (mesh, model,
+    changed)."""
     changed = False
-    for c in _squeeze_cands(mesh, opts):
-        for _ in range(int(mesh.topology.sides[c]) - 3):
-            cand = changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c))
-            if not len(cand):
-                break
-            thr = t1_threshold(mesh, opts)
-            e_old = model.energy(mesh)
-            new_mesh, recs = changes.t1(mesh, cand[:1], opts.t1_new_length * thr)
-            if not recs:
-                break
-            model = model.rebind(new_mesh)
-            r = recs[0]
-            r["energy_change"] = float(model.energy(new_mesh) - e_old)
-            r["cells"] = _orig(cell_ids, r["cells"])
-            r["squeeze"] = int(cell_ids[c])
-            key = frozenset(x for x in r["cells"] if x >= 0)
-            tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
-            tlog.t1.append(r)
-            mesh, changed = new_mesh, True
-        log.info("squeezed cell %d (area %.3g) to %d sides", int(cell_ids[c]),
-                 float(mesh.cell_areas()[c]), int(mesh.topology.sides[c]))
+    for _ in range(SQUEEZE_ROUNDS):
+        swaps = _squeeze_swaps(mesh, opts)
+        if not swaps:
+            break
+        thr = t1_threshold(mesh, opts)
+        new_mesh, recs = changes.t1(mesh, np.array([e for _, e in swaps]),
+                                    opts.t1_new_length * thr)
+        if not recs:
+            break
+        owners = [c for c, _ in swaps]
+        for r in recs:  # the squeezed cell loses the side: it is P or Q of the swap
+            r["squeeze"] = int(cell_ids[next(c for c in owners if c in r["cells"][:2])])
+        model = _record_t1(recs, mesh, new_mesh, model, cell_ids, tlog)
+        mesh, changed = new_mesh, True
+        for r in recs:
+            log.info("squeezed cell %d by a T1 of edge %s", r["squeeze"], r["edge"])
     return mesh, model, changed
+
+
+def _record_t1(recs, mesh, new_mesh, model, cell_ids, tlog):
+    """Log the T1 records ``recs`` of ``mesh`` → ``new_mesh``: start-mesh cell ids, the
+    energy change of each swap (the energies of its four cells, whose sides carry every term
+    the swap changed), the hysteresis counts. Returns the model rebound to ``new_mesh``."""
+    quads = np.array([r["cells"] for r in recs])  # disjoint: one swap per cell
+    inside = quads >= 0  # −1: the outside, at a boundary swap of an open patch
+    e_old = model.assembler.cell_energies(mesh.corner_positions(), quads[inside])
+    model = model.rebind(new_mesh)
+    e_new = model.assembler.cell_energies(new_mesh.corner_positions(), quads[inside])
+    dE = np.where(inside, (e_new - e_old)[np.maximum(quads, 0)], 0.0).sum(axis=1)
+    for r, d in zip(recs, dE):
+        key = frozenset(int(cell_ids[c]) for c in r["cells"] if c >= 0)
+        tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
+        r["cells"] = tuple(int(cell_ids[c]) if c >= 0 else -1 for c in r["cells"])
+        r["energy_change"] = float(d)
+    tlog.t1.extend(recs)
+    return model
 
 
 def pending(state, opts, urgent=False) -> bool:
@@ -106,7 +125,7 @@ def pending(state, opts, urgent=False) -> bool:
     below a quarter of the threshold (collapsing: Newton defers the others to its end, so
     that one symbolic analysis serves more iterations and a batch holds more swaps)."""
     mesh = state.mesh
-    if opts.t2 and (len(_t2_cands(mesh, opts)) or len(_squeeze_cands(mesh, opts))):
+    if opts.t2 and (len(_t2_cands(mesh, opts)) or _squeeze_swaps(mesh, opts)):
         return True
     if opts.t1:
         thr = t1_threshold(mesh, opts)
@@ -162,18 +181,7 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
                               0.5 * thr / opts.t1_threshold)
             new_mesh, recs = changes.t1(mesh, cand, lens)
             if recs:
-                quads = np.array([r["cells"] for r in recs])  # disjoint: one swap per cell
-                inside = quads >= 0  # −1: the outside, at a boundary swap of an open patch
-                e_old = model.assembler.cell_energies(mesh.corner_positions(), quads[inside])
-                model = model.rebind(new_mesh)
-                e_new = model.assembler.cell_energies(new_mesh.corner_positions(), quads[inside])
-                dE = np.where(inside, (e_new - e_old)[np.maximum(quads, 0)], 0.0).sum(axis=1)
-                for r, d in zip(recs, dE):
-                    key = frozenset(int(cell_ids[c]) for c in r["cells"] if c >= 0)
-                    tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
-                    r["cells"] = tuple(int(cell_ids[c]) if c >= 0 else -1 for c in r["cells"])
-                    r["energy_change"] = float(d)
-                tlog.t1.extend(recs)
+                model = _record_t1(recs, mesh, new_mesh, model, cell_ids, tlog)
                 mesh = new_mesh
                 changed = True
                 log.info("%d T1 transition(s) (total %d)", len(recs), tlog.n_t1)
