@@ -76,6 +76,24 @@ def test_squeezed_polygon_is_reduced_to_a_triangle_and_removed(k):
     assert abs(sum(r["energy_change"] for r in tlog.t1) - dE) <= 1e-12 * abs(model.energy(mesh))
 
 
+def test_a_squeezed_polygon_whose_area_grows_is_still_reduced_to_a_triangle():
+    """The polygons to squeeze are decided once per topology step: this heptagon's first
+    swap lets its area grow to 4e-3 of the mean, past the T2 area (1e-3), and it is still
+    taken down to a triangle (4 swaps), as a 10⁴-cell relaxation needs (re-deciding after
+    each swap left an 8-gon at 7 sides there and changed the whole path)."""
+    mesh0 = pm.generate.voronoi(300, seed=3)
+    c = _small_polygon(mesh0, 7)
+    mesh = _flatten(mesh0, c, 1e-3)
+    opts = RelaxOptions()
+    assert mesh.cell_areas()[c] < opts.t2_area * mesh.cell_areas().mean()
+    tlog = topology.TopologyLog()
+    new, _, changed = topology._squeeze(mesh, pm.Model.vertex_model(mesh, 3.5, 1.0), opts,
+                                        tlog, np.arange(mesh.n_cells))
+    assert changed and [r["squeeze"] for r in tlog.t1] == [c] * 4
+    assert new.topology.sides[c] == 3
+    validate(new)
+
+
 def test_relaxation_with_t2_keeps_books_and_parameters():
     """A cell that wants to vanish (A0 → 0, P0 = 0) shrinks, loses sides by T1s, is removed by
     T2; the survivors keep their own parameters; the result is a force-balanced tiling."""

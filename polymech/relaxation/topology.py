@@ -82,8 +82,9 @@ def _squeeze(mesh, model, opts, tlog, cell_ids):
     T1 records like any other (their ``squeeze`` key names the cell). Returns (mesh, model,
     changed)."""
     changed = False
-    for _ in range(SQUEEZE_ROUNDS):
-        swaps = _squeeze_swaps(mesh, opts)
+    swaps = _squeeze_swaps(mesh, opts)
+    squeezed = [c for c, _ in swaps]  # decided once: a polygon whose area a swap lets grow
+    for _ in range(SQUEEZE_ROUNDS):   # past the T2 area is still reduced to a triangle
         if not swaps:
             break
         thr = t1_threshold(mesh, opts)
@@ -96,6 +97,12 @@ def _squeeze(mesh, model, opts, tlog, cell_ids):
             r["squeeze"] = int(cell_ids[next(c for c in owners if c in r["cells"][:2])])
         model = _record_t1(recs, mesh, new_mesh, model, cell_ids, tlog)
         mesh, changed = new_mesh, True
+        swaps = []
+        for c in squeezed:  # T1 keeps the cell ids
+            if mesh.topology.sides[c] > 3:
+                e = changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c))
+                if len(e):
+                    swaps.append((c, int(e[0])))
         for r in recs:
             log.info("squeezed cell %d by a T1 of edge %s", r["squeeze"], r["edge"])
     return mesh, model, changed
