@@ -431,16 +431,18 @@ class Assembler:
         return out
 
     def cell_energies(self, corners, cells=None) -> np.ndarray:
-        """Energy per cell, (C,): its cell terms plus half of each of its edges' terms."""
+        """Energy per cell, (C,): its cell terms plus half of each of its edges' terms (all of
+        a boundary edge's, which has one cell), so that the cells' energies sum to the total:
+        the energy change of a T1 is that of its four cells."""
         topo = self.topology
         el = self.element_energies(corners, cells)
         out = el.get("cells", np.zeros(topo.n_cells)).copy()
         if "edges" in el:
             ec = topo.edges.cells
-            half = 0.5 * el["edges"]
-            np.add.at(out, ec[:, 0], half)
             inner = ec[:, 1] >= 0
-            np.add.at(out, ec[inner, 1], half[inner])
+            share = np.where(inner, 0.5, 1.0) * el["edges"]
+            np.add.at(out, ec[:, 0], share)
+            np.add.at(out, ec[inner, 1], share[inner])
         return out
 
     def diagonal(self, corners, mixed=True):

@@ -21,6 +21,11 @@ class ParameterError(PolymechError):
     """An energy or solver parameter outside its domain."""
 
 
+class NonFiniteEnergy(ParameterError):
+    """A term whose energy or derivatives are not finite at the state asked (e.g. log A at an
+    inverted cell); a relaxation that meets it at a trial it would refuse anyway refuses it."""
+
+
 class SolverError(PolymechError):
     """A linear-algebra request that cannot be honoured (e.g. a superseded factorization)."""
 

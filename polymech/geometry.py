@@ -176,7 +176,7 @@ class Block:
         elif name == "inv_L":
             L = self.L
             v = np.where(L > 0, 1.0 / np.where(L > 0, L, 1.0), 0.0)
-        elif name == "A":  # shoelace about the first corner: as exact as about the mean
+        elif name == "A":  # shoelace about the mean corner (digits kept far from the origin)
             Yc = self.Yc
             v = 0.5 * _cross_sum(Yc, nxt(Yc))
         elif name == "gA":

@@ -135,3 +135,27 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
     r = pm.relax(model, mesh, first_order="fire", fire_max_iter=20)
     assert r.status == "ok", r.message
     assert r.counters.get("fallbacks_far_batch", 0) >= 1
+
+
+def test_no_fire_move_turns_an_edge(monkeypatch):
+    """Every vertex move of the FIRE phase keeps each edge's direction (e_old · e_new > 0):
+    its steps are capped at a quarter of each vertex's shortest edge, and so is FIRE 2.0's
+    half step back after uphill power (half of the step as taken). With the half step taken
+    from the velocity instead (uncapped), this start turned an edge and left a cell
+    self-intersecting."""
+    from polymech.relaxation import state as st
+
+    worst = [np.inf]
+    orig = st.State.moved
+
+    def moved(self, mesh):
+        if mesh.topology is self.mesh.topology and mesh.box is self.mesh.box:
+            d0, d1 = self.mesh.edge_vectors(), mesh.edge_vectors()
+            worst[0] = min(worst[0], float(np.einsum("ij,ij->i", d0, d1).min()))
+        return orig(self, mesh)
+
+    monkeypatch.setattr(st.State, "moved", moved)
+    mesh = pm.generate.voronoi(300, seed=3)
+    r = pm.relax(pm.Model.vertex_model(mesh, 3.9, 1.0), mesh, max_iter=0)  # FIRE alone
+    assert r.n_fire > 100
+    assert worst[0] > 0

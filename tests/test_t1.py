@@ -217,3 +217,25 @@ def test_newton_marks_the_batch_it_defers_to_convergence():
     ctx = Context(opts, Factorizer(), res.mesh, res.model)
     out = newton(State(res.model, res.mesh, True), ctx)
     assert out.kind == "topology" and not ctx.at_convergence  # urgent: below a quarter
+
+
+def test_t1_energy_change_is_exact_on_a_patch_with_tension():
+    """The recorded energy change of a swap (from its four cells' energies) equals the whole
+    tissue's, also on an open patch whose boundary edges carry a line tension (a boundary
+    edge's energy belongs to its one cell, not half of it)."""
+    from polymech.relaxation import topology
+
+    sq = [np.array([[0, 1], [1, 1], [1, 2], [0, 2.]]), np.array([[1, 1], [2, 1], [2, 2], [1, 2.]]),
+          np.array([[2, 1], [3, 1], [3, 2], [2, 2.]]),
+          np.array([[0, 0], [3, 0], [3, 1], [2, 1], [1, 1], [0, 1.]])]
+    m = pm.PolygonMesh.from_polygons(sq).validate()
+    for tension in (None, 0.3):
+        model = pm.Model.vertex_model(m, 3.5, 1.0, tension=tension)
+        e = m.topology.edges
+        k = int(np.flatnonzero((np.sort(e.cells, axis=1) == [0, 1]).all(axis=1))[0])
+        new, recs = t1(m, [k], 0.3)
+        assert len(recs) == 1
+        tlog = topology.TopologyLog()
+        rebound = topology._record_t1(recs, m, new, model, np.arange(m.n_cells), tlog)
+        dE = rebound.energy(new) - model.energy(m)
+        assert recs[0]["energy_change"] == pytest.approx(dE, rel=1e-12, abs=1e-14)

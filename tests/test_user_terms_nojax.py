@@ -54,3 +54,28 @@ def test_cli_without_user_terms_does_not_import_jax(hexfile):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.stderr.strip().splitlines()[-1] == "False 0"
 
+
+
+def test_a_term_undefined_at_an_inverted_cell_refuses_the_fire_trial():
+    """A user term that is NaN for A < 0 (here 0·√A): the FIRE trial that inverts the
+    squeezed triangle is refused as any inverting trial is — the relaxation ends `collapsed`
+    (T1 and T2 off) naming the cell, not with an error from the trial's evaluation."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_t2 import _flatten
+
+    mesh0 = pm.generate.voronoi(100, seed=3)
+    c = int(np.flatnonzero(mesh0.topology.sides == 3)[0])
+    mesh = _flatten(mesh0, c, 0.02)
+    s = np.zeros(mesh.n_cells)
+    s[c] = 1000.0
+
+    def pull(xp, xy, s):  # squeezes cell c
+        x, y = xy[:, 0], xy[:, 1]
+        A = 0.5 * xp.sum(x * xp.roll(y, -1) - y * xp.roll(x, -1))
+        return s * A + 0.0 * xp.sqrt(A)
+
+    terms = list(pm.Model.vertex_model(mesh, 3.7, 1.0).terms) + [pm.CellTerm(pull, s=s)]
+    r = pm.relax(pm.Model(mesh, terms), mesh, t1=False, t2=False, first_order="fire",
+                 t1_threshold=1e-6)
+    assert r.status == "collapsed", r.message
+    assert f"ids {c}" in r.message

@@ -53,7 +53,7 @@ import time
 import numpy as np
 
 from .. import tolerances as tol
-from ..errors import ParameterError, PolymechError
+from ..errors import NonFiniteEnergy, ParameterError, PolymechError
 from .base import EnergyTerm, per_element
 
 log = logging.getLogger(__name__)
@@ -417,7 +417,7 @@ class UserTerm(EnergyTerm):
             i = int(np.flatnonzero(bad)[np.argmin(ids[bad])])
             what = "energy" if not np.isfinite(outs[0][i]) else \
                 "gradient" if not np.isfinite(outs[1][i]).all() else "Hessian"
-            raise ParameterError(f"term '{self.name}' is not finite on {self._element} "
+            raise NonFiniteEnergy(f"term '{self.name}' is not finite on {self._element} "
                                  f"{int(ids[i])} ({what}; energy {outs[0][i]:.6g})")
 
     def _check_translation(self, Yc, ids, P):

@@ -8,7 +8,8 @@ max force is below ``FIRE_HANDOVER`` × the model's force scale.
 
 * Vertices: FIRE in mass-scaled coordinates (mass h̄ = mean |diag H|, so the time step is
   O(1)): semi-implicit Euler, FIRE 2.0's velocity mixing, the half-step correction on uphill
-  power, an initial delay; and, per vertex, a velocity against the vertex's own force is
+  power (half of the last step as taken, i.e. capped as below, and only where it inverts no
+  cell), an initial delay; and, per vertex, a velocity against the vertex's own force is
   zeroed (global FIRE resets only when the total power turns negative: one small cell can
   overshoot into collapse while the rest of the tissue accelerates).
 * Box: not a FIRE coordinate. Its force is a sum over every cell, and a box accelerated by it
@@ -35,6 +36,7 @@ import time
 
 import numpy as np
 
+from ..errors import NonFiniteEnergy
 from ..geometry import lengths
 from ..tolerances import FIRE_HANDOVER, FIRE_QUIET
 from . import topology
@@ -141,7 +143,9 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     quiet, n_bad = 0, 0
     f_hand = FIRE_HANDOVER * ctx.force_scale
     out = None
+    last_du = None  # the vertex displacement of the last step taken (None after other moves)
     for it in range(budget):
+        corrected = False
         maxf = float(lengths(ev.gradient).max())
         ctx.n_fire += 1
         ctx.record("fire", state, ev.energy, maxf, 0.0)
@@ -160,8 +164,11 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             if it >= N_DELAY:
                 dt = max(dt * F_DEC, dt_min)
                 alpha = ALPHA0
-            if v.any():
-                state = state.moved(state.apply(Step(-0.5 * dt * v * sv, np.zeros(3))))
+            if last_du is not None:  # FIRE 2.0's half step back: half of the step last taken
+                back = state.apply(Step(-0.5 * last_du, np.zeros(3)))  # (capped, as taken;
+                if (back.cell_areas() > 0).all():  # half the velocity's full step was not)
+                    state, corrected = state.moved(back), True
+            last_du = None
             v[:] = 0.0
         v[np.einsum("ij,ij->i", f, v) < 0] = 0.0  # local damping (see the module docstring)
         v += dt * f
@@ -187,9 +194,15 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         if scheduled or urgent:  # a topology check follows: the areas from the mesh
             bad = bool((trial.cell_areas() <= 0).any())
         else:  # the trial's evaluation is the next step's, and it carries the areas
-            ev_trial = ctx.evaluate(state.moved(trial), 1, mixed=False, areas=True)
-            A = ev_trial.cell_areas if ev_trial.cell_areas is not None else trial.cell_areas()
-            bad = bool((A <= 0).any())
+            try:
+                ev_trial = ctx.evaluate(state.moved(trial), 1, mixed=False, areas=True)
+            except NonFiniteEnergy:  # a term undefined there (log A at an inverted cell):
+                if not (trial.cell_areas() <= 0).any():  # refused if a cell inverted
+                    raise
+                ev_trial, bad = None, True
+            else:
+                A = ev_trial.cell_areas if ev_trial.cell_areas is not None else trial.cell_areas()
+                bad = bool((A <= 0).any())
         if not bad and L_min < VANISHING * ctx.L_ref and not (
                 changes_on and topology.pending(state.moved(trial), opts)):
             # an edge vanishing where no T1 can take it: the phase cannot go on (the driver
@@ -200,6 +213,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         due = scheduled or bad or urgent
         if not bad:
             state = state.moved(trial)
+            last_du = du
             quiet += 1
         if due:
             coll = ctx.collapsed(state)
@@ -214,6 +228,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
                     if n_changes > QUIET_RATE * state.mesh.n_cells:
                         quiet = 0
                     state, bad = new, False  # the topology change was the way out
+                    last_du = None
                     if state.nv != nv_old:  # a T2 renumbered the vertices
                         v = np.zeros((state.nv, 2))
                     else:  # T1 keeps vertex ids; the swapped pairs start at rest
@@ -231,10 +246,13 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             if n_bad > MAX_BAD:
                 out = Outcome("stuck", state, ctx.evaluate(state, 1))
                 break
+            if corrected:  # the half step back moved the state the forces are for
+                ev = ctx.evaluate(state, 1, mixed=False)
             continue
         n_bad = 0
         if len(box_modes) and (it + 1) % BOX_EVERY == 0:
             state = affine_box_step(state, ctx, box_modes)
+            last_du = None
         if ev_trial is not None and state.mesh is trial:
             ev = ev_trial
         else:  # a topology change or a box step moved the state
