@@ -139,10 +139,9 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
 
 def test_no_fire_move_turns_an_edge(monkeypatch):
     """Every vertex move of the FIRE phase keeps each edge's direction (e_old · e_new > 0):
-    its steps are capped at a quarter of each vertex's shortest edge, and so is FIRE 2.0's
-    half step back after uphill power (half of the step as taken). With the half step taken
-    from the velocity instead (uncapped), this start turned an edge and left a cell
-    self-intersecting."""
+    its steps are capped at a quarter of each vertex's shortest edge, and it takes no half
+    step back after uphill power. With FIRE 2.0's half step back taken from the velocity
+    (uncapped), this start turned an edge and left a cell self-intersecting."""
     from polymech.relaxation import state as st
 
     worst = [np.inf]

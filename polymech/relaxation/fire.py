@@ -7,11 +7,14 @@ phase hands over to Newton once no topology change happened for ``FIRE_QUIET`` s
 max force is below ``FIRE_HANDOVER`` × the model's force scale.
 
 * Vertices: FIRE in mass-scaled coordinates (mass h̄ = mean |diag H|, so the time step is
-  O(1)): semi-implicit Euler, FIRE 2.0's velocity mixing, the half-step correction on uphill
-  power (half of the last step as taken, i.e. capped as below, and only where it inverts no
-  cell), an initial delay; and, per vertex, a velocity against the vertex's own force is
-  zeroed (global FIRE resets only when the total power turns negative: one small cell can
-  overshoot into collapse while the rest of the tissue accelerates).
+  O(1)): semi-implicit Euler, FIRE 2.0's velocity mixing and initial delay, but not its
+  half step back on uphill power: the velocities are zeroed and the vertices stay (FIRE 1.0).
+  Taken from the velocity, that half step was not capped (below) and turned edges; half of
+  the step as taken (capped) was slower than none: 10⁴-cell Voronoi starts, seeds 1–6,
+  172 s against 155 s in all (4 of 6 seeds faster without). And, per vertex, a velocity
+  against the vertex's own force is zeroed (global FIRE resets only when the total power
+  turns negative: one small cell can overshoot into collapse while the rest of the tissue
+  accelerates).
 * Box: not a FIRE coordinate. Its force is a sum over every cell, and a box accelerated by it
   strains all cells at once and drives the small ones through collapse (seen on 10⁴-cell
   Voronoi starts). Every ``BOX_EVERY`` steps instead the box takes one damped Newton step on
@@ -143,9 +146,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     quiet, n_bad = 0, 0
     f_hand = FIRE_HANDOVER * ctx.force_scale
     out = None
-    last_du = None  # the vertex displacement of the last step taken (None after other moves)
     for it in range(budget):
-        corrected = False
         maxf = float(lengths(ev.gradient).max())
         ctx.n_fire += 1
         ctx.record("fire", state, ev.energy, maxf, 0.0)
@@ -164,12 +165,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             if it >= N_DELAY:
                 dt = max(dt * F_DEC, dt_min)
                 alpha = ALPHA0
-            if last_du is not None:  # FIRE 2.0's half step back: half of the step last taken
-                back = state.apply(Step(-0.5 * last_du, np.zeros(3)))  # (capped, as taken;
-                if (back.cell_areas() > 0).all():  # half the velocity's full step was not)
-                    state, corrected = state.moved(back), True
-            last_du = None
-            v[:] = 0.0
+            v[:] = 0.0  # no half step back (see the module docstring)
         v[np.einsum("ij,ij->i", f, v) < 0] = 0.0  # local damping (see the module docstring)
         v += dt * f
         if P > 0:
@@ -213,7 +209,6 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         due = scheduled or bad or urgent
         if not bad:
             state = state.moved(trial)
-            last_du = du
             quiet += 1
         if due:
             coll = ctx.collapsed(state)
@@ -228,7 +223,6 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
                     if n_changes > QUIET_RATE * state.mesh.n_cells:
                         quiet = 0
                     state, bad = new, False  # the topology change was the way out
-                    last_du = None
                     if state.nv != nv_old:  # a T2 renumbered the vertices
                         v = np.zeros((state.nv, 2))
                     else:  # T1 keeps vertex ids; the swapped pairs start at rest
@@ -246,13 +240,10 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             if n_bad > MAX_BAD:
                 out = Outcome("stuck", state, ctx.evaluate(state, 1))
                 break
-            if corrected:  # the half step back moved the state the forces are for
-                ev = ctx.evaluate(state, 1, mixed=False)
             continue
         n_bad = 0
         if len(box_modes) and (it + 1) % BOX_EVERY == 0:
             state = affine_box_step(state, ctx, box_modes)
-            last_du = None
         if ev_trial is not None and state.mesh is trial:
             ev = ev_trial
         else:  # a topology change or a box step moved the state
