@@ -124,14 +124,15 @@ class Topology:
         return hit[1]
 
     @cached_property
-    def vertex_edges(self) -> tuple[np.ndarray, np.ndarray]:
-        """CSR (starts (V,), edge ids sorted by vertex) of the edges at each vertex: per-vertex
-        reductions over edges with ``np.minimum.reduceat``."""
-        e = self.edges
-        v = e.verts.ravel()
-        order = np.argsort(v, kind="stable")
-        starts = np.searchsorted(v[order], np.arange(self.n_vertices))
-        return starts, order // 2
+    def trivalent_edges(self) -> np.ndarray | None:
+        """(V, 3) ids of the three edges at each vertex, or None where some vertex has another
+        number of edges (an open boundary, a fourfold vertex): per-vertex reductions over
+        edges as three columns (``np.minimum.reduceat`` over a CSR costs 4 × as much)."""
+        v = self.edges.verts.ravel()
+        if len(v) != 3 * self.n_vertices or (
+                np.bincount(v, minlength=self.n_vertices) != 3).any():
+            return None
+        return (np.argsort(v, kind="stable") // 2).reshape(-1, 3)
 
     @cached_property
     def prev_corner(self) -> np.ndarray:

@@ -66,15 +66,14 @@ def _dot(a, b) -> float:
 def _shortest_edge_at_vertices(mesh) -> np.ndarray:
     """Length of the shortest edge at each vertex, (V,) (the edge lengths are cached: the last
     step's trial). Where every vertex has three edges (a tiling's rule) the minimum of three
-    columns; else a scatter-minimum (``np.minimum.reduceat`` over the vertex CSR costs 4 ×
-    the former: 5.9 against 1.5 ms at 10⁵ cells)."""
+    columns (1.5 ms at 10⁵ cells); else a scatter-minimum over the edges' ends."""
     L = mesh.edge_lengths()
     topo = mesh.topology
-    starts, vedges = topo.vertex_edges
-    if len(vedges) == 3 * len(starts) and (np.diff(starts) == 3).all():
-        x = np.take(L, vedges).reshape(-1, 3)
+    three = topo.trivalent_edges
+    if three is not None:
+        x = np.take(L, three)
         return np.minimum(np.minimum(x[:, 0], x[:, 1]), x[:, 2])
-    out = np.full(len(starts), np.inf)
+    out = np.full(mesh.n_vertices, np.inf)
     v = topo.edges.verts
     np.minimum.at(out, v[:, 0], L)
     np.minimum.at(out, v[:, 1], L)

@@ -57,8 +57,13 @@ def _squeeze_swaps(mesh, opts):
     a = float(np.mean(np.abs(areas)))
     topo = mesh.topology
     cand = np.flatnonzero((areas < opts.t2_area * a) & (topo.sides > 3))
+    return _squeeze_pairs(mesh, cand[np.argsort(areas[cand])])
+
+
+def _squeeze_pairs(mesh, cells):
+    """(cell, its shortest swappable side) for those of ``cells`` that have one."""
     out = []
-    for c in cand[np.argsort(areas[cand])]:
+    for c in cells:
         edges = changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c))
         if len(edges):
             out.append((int(c), int(edges[0])))
@@ -97,12 +102,8 @@ def _squeeze(mesh, model, opts, tlog, cell_ids):
             r["squeeze"] = int(cell_ids[next(c for c in owners if c in r["cells"][:2])])
         model = _record_t1(recs, mesh, new_mesh, model, cell_ids, tlog)
         mesh, changed = new_mesh, True
-        swaps = []
-        for c in squeezed:  # T1 keeps the cell ids
-            if mesh.topology.sides[c] > 3:
-                e = changes.t1_candidates(mesh, np.inf, among=_sides_of(mesh, c))
-                if len(e):
-                    swaps.append((c, int(e[0])))
+        swaps = _squeeze_pairs(mesh, [c for c in squeezed  # T1 keeps the cell ids
+                                      if mesh.topology.sides[c] > 3])
         for r in recs:
             log.info("squeezed cell %d by a T1 of edge %s", r["squeeze"], r["edge"])
     return mesh, model, changed
