@@ -127,9 +127,14 @@ class Local:
         if self._vecs:
             # (2m, n) C-ordered: the vectors arrive as transposed views, and rows strided by
             # 2m made the products below twice as slow (0.87 against 0.41 ms, 2000 hexagons)
-            a = [np.multiply(v, np.sqrt(np.abs(c)), order="C")
-                 for v, c in zip(self._vecs, self._coefs)]
-            sa = [x * np.sign(c) for x, c in zip(a, self._coefs)]
+            a, sa = [], []
+            for v, c in zip(self._vecs, self._coefs):
+                if (c >= 0).all():  # (the elasticities': s a = a, no pass)
+                    a.append(np.multiply(v, np.sqrt(c), order="C"))
+                    sa.append(a[-1])
+                else:
+                    a.append(np.multiply(v, np.sqrt(np.abs(c)), order="C"))
+                    sa.append(a[-1] * np.sign(c))
             tmp = np.empty((M, n)) if len(a) > 1 else None
             for i in range(M):  # row i of the upper triangle: columns i … 2m − 1
                 seg = h[off[i]:off[i] + M - i]
@@ -192,10 +197,6 @@ class PackedLayout:
         Packed index of the diagonal entry of each row (rows are contiguous).
     full : ndarray (4m²,)
         Packed index of every entry of the full matrix (row-major), symmetric.
-    band_D, band_U, band_target : ndarray
-        Gathers from the band arrays D, U (as (4m, n), rows ``4i + 2a + b``) and where
-        their upper-triangle entries go: the diagonal blocks' a ≤ b entries, the blocks
-        (i, i + 1), and the wrap-around block (m − 1, 0) as its transpose (0, m − 1).
     """
 
     def __init__(self, m):
@@ -210,20 +211,6 @@ class PackedLayout:
         pk[self.iu, self.ju] = np.arange(self.P)
         pk[self.ju, self.iu] = np.arange(self.P)
         self.full = pk.ravel()
-        src_D, tgt_D, src_U, tgt_U = [], [], [], []
-        for i in range(m):
-            for a in range(2):
-                for b in range(2):
-                    if a <= b:
-                        src_D.append(4 * i + 2 * a + b)
-                        tgt_D.append(pk[2 * i + a, 2 * i + b])
-                    j = (i + 1) % m
-                    if m >= 3:
-                        src_U.append(4 * i + 2 * a + b)  # U[i][a, b]: entry (2i + a, 2j + b)
-                        tgt_U.append(pk[2 * i + a, 2 * j + b])
-        self.band_D = np.asarray(src_D)
-        self.band_U = np.asarray(src_U, dtype=np.int64)
-        self.band_target = np.asarray(tgt_D + tgt_U, dtype=np.int64)
 
 
 _LAYOUTS: dict = {}
