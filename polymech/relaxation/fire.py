@@ -6,8 +6,15 @@ gradient evaluation (no Hessian, no factorization), so the topology can settle c
 phase hands over to Newton once no topology change happened for ``FIRE_QUIET`` steps and the
 max force is below ``FIRE_HANDOVER`` × the model's force scale.
 
-* Vertices: FIRE in mass-scaled coordinates (mass h̄ = mean |diag H|, so the time step is
-  O(1)): semi-implicit Euler, FIRE 2.0's velocity mixing and initial delay, but not its
+* Vertices: FIRE in mass-scaled coordinates, each vertex with its own mass: the mean of
+  its two diagonal Hessian entries (absolute), at least ``MASS_FLOOR`` × their mean over
+  the vertices, updated every ``MASS_EVERY`` steps — FIRE on the Jacobi-preconditioned
+  system, so the time step is O(1) for stiff and soft vertices alike. On a Voronoi start
+  the curvatures spread widely (an edge's perimeter term curves as 1/L); with one mass
+  (the mean |diag H|, as before) the stiff vertices set the pace. 10⁴-cell Voronoi starts,
+  seeds 1–6, relaxed to 1e-10: 116 s against 155 s in all, 3371 FIRE steps against 4230,
+  179 factorizations against 253 (floors 0.2 and 0.5, or updates every 25 or 100 steps:
+  134–145 s). Semi-implicit Euler, FIRE 2.0's velocity mixing and initial delay, but not its
   half step back on uphill power: the velocities are zeroed and the vertices stay (FIRE 1.0).
   Taken from the velocity, that half step was not capped (below) and turned edges; half of
   the step as taken (capped) was slower than none: 10⁴-cell Voronoi starts, seeds 1–6,
@@ -55,6 +62,8 @@ BOX_MAX_STRAIN = 0.02
 MAX_BAD = 50  # consecutive refused steps before the phase gives up ("stuck")
 QUIET_RATE = 1e-4  # topology changes per cell in one check that still count as settled
 VANISHING = 1e-4  # × mean edge: an edge this short that no T1 can take ends the phase
+MASS_FLOOR = 0.3  # × the mean vertex mass: the lightest a vertex gets
+MASS_EVERY = 50  # steps between mass updates (and after a T2 renumbered the vertices)
 
 
 def _dot(a, b) -> float:
@@ -80,11 +89,17 @@ def _shortest_edge_at_vertices(mesh) -> np.ndarray:
     return out
 
 
-def vertex_mass(state, ctx) -> float:
-    """Mean |diag H| at ``state`` (one local-Hessian pass, no sparse matrix)."""
+def vertex_masses(state, ctx) -> np.ndarray:
+    """Per-vertex masses (V, 1): the mean of each vertex's two diagonal Hessian entries
+    (absolute), floored at ``MASS_FLOOR`` × their mean over the vertices (one local-Hessian
+    pass, no sparse matrix)."""
     diag, _ = state.assembler.diagonal(state.corners(), mixed=False)
     ctx.counters["hessian_diagonal"] = ctx.counters.get("hessian_diagonal", 0) + 1
-    return float(np.abs(diag).mean()) or 1.0
+    d = np.abs(diag).reshape(-1, 2).mean(axis=1)
+    mean = float(d.mean())
+    if not mean > 0:  # no curvature anywhere (a flat energy): unit masses
+        return np.ones((len(d), 1))
+    return np.maximum(d, MASS_FLOOR * mean)[:, None]
 
 
 def affine_box_step(state, ctx, modes) -> State:
@@ -130,7 +145,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     box_modes = state.modes
     cell_ids = state.cell_ids
     state = State(state.model, state.mesh, False, cell_ids)
-    sv = 1.0 / np.sqrt(vertex_mass(state, ctx))  # x̃ = √m x, so dx = sv · dx̃
+    sv = 1.0 / np.sqrt(vertex_masses(state, ctx))  # x̃ = √m x, so dx = sv · dx̃, (V, 1)
     dt_max, dt = DT_MAX, 0.1 * DT_MAX
     dt_min = 0.02 * dt
     alpha, n_pos = ALPHA0, 0
@@ -227,6 +242,8 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
                     else:  # T1 keeps vertex ids; the swapped pairs start at rest
                         v[[x for r in ctx.tlog.t1[n1:] for x in r["edge"]]] = 0.0
                     coll = ctx.collapsed(state)
+                    if state.nv != nv_old:  # (a T1 keeps the vertices and their masses)
+                        sv = 1.0 / np.sqrt(vertex_masses(state, ctx))
             thr = topology.t1_threshold(state.mesh, opts)
             if len(coll):
                 out = Outcome("collapsed", state, ctx.evaluate(state, 1), coll)
@@ -243,6 +260,8 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         n_bad = 0
         if len(box_modes) and (it + 1) % BOX_EVERY == 0:
             state = affine_box_step(state, ctx, box_modes)
+        if (it + 1) % MASS_EVERY == 0:  # the masses follow the geometry
+            sv = 1.0 / np.sqrt(vertex_masses(state, ctx))
         if ev_trial is not None and state.mesh is trial:
             ev = ev_trial
         else:  # a topology change or a box step moved the state
