@@ -18,6 +18,7 @@ import numpy as np
 
 from ..box import to_fractional
 from ..errors import MeshError
+from ..geometry import gather
 from .build import wrap01
 
 #: cell data names that are per-cell energy parameters (CONVENTIONS.md §1)
@@ -193,11 +194,6 @@ def _check_duplicate_vertices(mesh):
         raise MeshError(f"vertices {pair[0]} and {pair[1]} coincide (duplicate vertex)")
 
 
-def _orient(a, b, c):
-    return np.sign((b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1])
-                   - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0]))
-
-
 def check_simple(mesh):
     """Raise :class:`MeshError` naming the first self-intersecting cell of ``mesh``."""
     _check_self_intersection(mesh, mesh.corner_positions())
@@ -206,20 +202,35 @@ def check_simple(mesh):
 def side_crossings(mesh, y):
     """Per side-count bucket of ``mesh`` with k ≥ 4: ``(bucket, cross, i, j)`` where ``cross``
     (C_k, n_pairs) bool marks the non-adjacent side pairs (i, j) of each cell that cross, for
-    the corner positions ``y`` (nnz, 2) (vectorized per bucket)."""
+    the corner positions ``y`` (nnz, 2) (vectorized per bucket).
+
+    Sides i (corners p, p') and j (q, q') cross where q, q' lie strictly on opposite sides of
+    the line of side i and p, p' on opposite sides of that of side j: with d = p' − p,
+    o(q) = d × (q − p), the products o(q) o(q') and the like for side j are negative. Corners
+    are taken relative to each cell's first one (digits kept far from the origin), gathered by
+    ``np.take`` (fancy indexing costs several times as much)."""
     for b in mesh.topology.buckets:
         k = b.k
         if k < 4:
             continue
-        Y = y[b.pos]
-        Y = Y - Y.mean(axis=1, keepdims=True)
-        P, Q = Y, np.roll(Y, -1, axis=1)
+        Y = gather(y, b.pos)  # (C, k, 2)
+        Y -= Y[:, :1]
+        X, Z = Y[..., 0], Y[..., 1]
+        DX, DZ = np.roll(X, -1, axis=1) - X, np.roll(Z, -1, axis=1) - Z
         i, j = np.triu_indices(k, 2)
         keep = ~((i == 0) & (j == k - 1))
         i, j = i[keep], j[keep]
-        p1, p2, q1, q2 = P[:, i], Q[:, i], P[:, j], Q[:, j]
-        cross = ((_orient(p1, p2, q1) * _orient(p1, p2, q2) < 0)
-                 & (_orient(q1, q2, p1) * _orient(q1, q2, p2) < 0))
+        i1, j1 = (i + 1) % k, (j + 1) % k
+
+        def side(a, c, c1):  # o of corners c and c1 against side a, (C, n_pairs) each
+            xa, za = np.take(X, a, axis=1), np.take(Z, a, axis=1)
+            dx, dz = np.take(DX, a, axis=1), np.take(DZ, a, axis=1)
+            o = dx * (np.take(Z, c, axis=1) - za) - dz * (np.take(X, c, axis=1) - xa)
+            o *= dx * (np.take(Z, c1, axis=1) - za) - dz * (np.take(X, c1, axis=1) - xa)
+            return o < 0
+
+        cross = side(i, j, j1)
+        cross &= side(j, i, i1)
         yield b, cross, i, j
 
 
