@@ -177,8 +177,9 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
         thr = t1_threshold(mesh, opts)
         cand = changes.t1_candidates(mesh, widen * thr)
         if len(forced) and not changed:  # (a T2 renumbered the edges: forced ids are stale)
-            extra = changes.t1_candidates(mesh, np.inf)
-            cand = np.concatenate([cand, np.intersect1d(extra, np.asarray(forced))])
+            # (only the forced ids are tested: a full candidate pass loops over every edge)
+            extra = changes.t1_candidates(mesh, np.inf, among=forced)
+            cand = np.concatenate([cand, np.setdiff1d(extra, cand)])
         if len(cand):
             topo = mesh.topology
             lens = np.empty(len(cand))
