@@ -400,7 +400,7 @@ class Assembler:
             for lo, hi in s.chunks():
                 Y = gather(corners, s.pos[lo:hi])
                 dY = gather(dcorners, s.pos[lo:hi])
-                dY = dY - dY.mean(axis=1, keepdims=True)
+                dY = centred(dY)  # (a term sees the step without its mean translation)
                 for t in s.terms:
                     d += float(t.change(Y, dY, s.ids[lo:hi]).sum())
                     self.term_calls[t.name] = self.term_calls.get(t.name, 0) + 1

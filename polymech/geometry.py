@@ -38,15 +38,23 @@ ROT = np.array([[0.0, 1.0], [-1.0, 0.0]])
 
 
 def centred(Y):
-    """Corners minus their mean, (n, k, 2)."""
+    """Corners minus their mean, (n, k, 2).
+
+    On the rows viewed as (n, 2k): the x and y sums by einsum over strided columns, the
+    mean tiled to (n, 2k), one same-shape subtraction. Broadcasting an (n, 1, 2) mean over
+    (n, k, 2) runs numpy's inner loop over the last axis of length 2 (2000 hexagons: 113 µs
+    for the subtraction alone against 9 µs same-shape); the same values to the bit (the sums
+    run corner by corner, as before)."""
     k = Y.shape[-2]
     if k == 0 or Y.ndim != 3:
         return Y - Y.mean(axis=-2, keepdims=True)
-    s = Y[:, 0].copy()  # summed slice by slice: a reduction over the short middle axis of
-    for i in range(1, k):  # an (n, k, 2) array costs twice as much in numpy
-        s += Y[:, i]
+    n = Y.shape[0]
+    Yf = np.ascontiguousarray(Y).reshape(n, 2 * k)
+    s = np.empty((n, 2))
+    np.einsum("nk->n", Yf[:, 0::2], out=s[:, 0])
+    np.einsum("nk->n", Yf[:, 1::2], out=s[:, 1])
     s *= 1.0 / k
-    return Y - s[:, None]
+    return (Yf - np.tile(s, (1, k))).reshape(n, k, 2)
 
 
 def _cross(a, b):
@@ -125,7 +133,20 @@ def polygon_area(Y):
 def polygon_area_gradient(Y):
     """∂A/∂r_i = ½ R (r_{i+1} − r_{i−1}), (n, k, 2)."""
     d = nxt(Y) - prv(Y)
-    return 0.5 * np.stack([d[..., 1], -d[..., 0]], axis=-1)
+    g = np.empty_like(d)
+    np.multiply(d[..., 1], 0.5, out=g[..., 0])
+    np.multiply(d[..., 0], -0.5, out=g[..., 1])
+    return g
+
+
+def _per_component(op, v, s):
+    """``op(v, s[..., None])`` for 2-vectors ``v`` (..., 2) and scalars ``s`` (...), one
+    component at a time: broadcasting ``s`` over the last axis runs numpy's inner loop over
+    that axis of length 2 (2000 hexagons: 80 against 42 µs for a division)."""
+    out = np.empty_like(v)
+    op(v[..., 0], s, out=out[..., 0])
+    op(v[..., 1], s, out=out[..., 1])
+    return out
 
 
 def edge_vectors(Y):
@@ -171,8 +192,7 @@ class Block:
             e = self.e
             v = lengths(e)
         elif name == "t":  # a zero-length side has no tangent: 0 (its subgradient's centre)
-            L = self.L
-            v = self.e / np.where(L > 0, L, 1.0)[..., None]
+            v = _per_component(np.divide, self.e, np.where(self.L > 0, self.L, 1.0))
         elif name == "inv_L":
             L = self.L
             v = np.where(L > 0, 1.0 / np.where(L > 0, L, 1.0), 0.0)

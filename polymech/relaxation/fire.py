@@ -90,16 +90,18 @@ def _shortest_edge_at_vertices(mesh) -> np.ndarray:
 
 
 def vertex_masses(state, ctx) -> np.ndarray:
-    """Per-vertex masses (V, 1): the mean of each vertex's two diagonal Hessian entries
-    (absolute), floored at ``MASS_FLOOR`` × their mean over the vertices (one local-Hessian
-    pass, no sparse matrix)."""
+    """Per-vertex masses, repeated for both coordinates (V, 2): the mean of each vertex's two
+    diagonal Hessian entries (absolute), floored at ``MASS_FLOOR`` × their mean over the
+    vertices (one local-Hessian pass, no sparse matrix). (V, 2) rather than (V, 1): a
+    product broadcasting (V, 1) over (V, 2) costs 10 × a same-shape one (0.30 against
+    0.03 ms at 2·10⁴ vertices)."""
     diag, _ = state.assembler.diagonal(state.corners(), mixed=False)
     ctx.counters["hessian_diagonal"] = ctx.counters.get("hessian_diagonal", 0) + 1
     d = np.abs(diag).reshape(-1, 2).mean(axis=1)
     mean = float(d.mean())
     if not mean > 0:  # no curvature anywhere (a flat energy): unit masses
-        return np.ones((len(d), 1))
-    return np.maximum(d, MASS_FLOOR * mean)[:, None]
+        return np.ones((len(d), 2))
+    return np.repeat(np.maximum(d, MASS_FLOOR * mean)[:, None], 2, axis=1)
 
 
 def affine_box_step(state, ctx, modes) -> State:
@@ -145,7 +147,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     box_modes = state.modes
     cell_ids = state.cell_ids
     state = State(state.model, state.mesh, False, cell_ids)
-    sv = 1.0 / np.sqrt(vertex_masses(state, ctx))  # x̃ = √m x, so dx = sv · dx̃, (V, 1)
+    sv = 1.0 / np.sqrt(vertex_masses(state, ctx))  # x̃ = √m x, so dx = sv · dx̃, (V, 2)
     dt_max, dt = DT_MAX, 0.1 * DT_MAX
     dt_min = 0.02 * dt
     alpha, n_pos = ALPHA0, 0
