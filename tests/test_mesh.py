@@ -136,3 +136,35 @@ def test_voronoi_cells_follow_a_morton_curve():
     assert np.median(d) < 2.0  # unit mean area: spacing ~1, box side 20
     with pytest.raises(pm.errors.ParameterError):
         z_order(np.zeros((1, 2)), bits=33)
+
+
+def _segments_cross(p, p2, q, q2):
+    """Reference: proper crossing of segments p–p2 and q–q2 (endpoints strictly on
+    opposite sides of each other's line), one pair at a time."""
+    def o(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    return o(p, p2, q) * o(p, p2, q2) < 0 and o(q, q2, p) * o(q, q2, p2) < 0
+
+
+def test_side_crossings_agree_with_a_pairwise_segment_test():
+    """The vectorized crossing test (gathers, products of orientations) against a per-pair
+    reference on perturbed Voronoi cells, folded ones among them."""
+    import polymech as pm
+    from polymech.mesh.validate import side_crossings, self_intersections
+
+    mesh = pm.generate.voronoi(150, seed=4)
+    rng = np.random.default_rng(0)
+    L = float(mesh.edge_lengths().mean())
+    y = mesh.corner_positions() + 0.35 * L * rng.standard_normal((mesh.offsets[-1], 2))
+    n_cross = 0
+    for b, cross, i, j in side_crossings(mesh, y):
+        k = b.k
+        for r, c in enumerate(b.cells):
+            Y = y[mesh.offsets[c]:mesh.offsets[c + 1]]
+            for s, (a, d) in enumerate(zip(i, j)):
+                ref = _segments_cross(Y[a], Y[(a + 1) % k], Y[d], Y[(d + 1) % k])
+                assert bool(cross[r, s]) == ref, (c, a, d)
+                n_cross += ref
+    assert n_cross > 10  # the perturbation folds cells: the comparison has crossings
+    assert self_intersections(mesh, y)
+    assert not self_intersections(mesh, mesh.corner_positions())

@@ -158,3 +158,26 @@ def test_no_fire_move_turns_an_edge(monkeypatch):
     r = pm.relax(pm.Model.vertex_model(mesh, 3.9, 1.0), mesh, max_iter=0)  # FIRE alone
     assert r.n_fire > 100
     assert worst[0] > 0
+
+
+def test_fire_masses_are_per_vertex_diagonal_curvatures_with_a_floor():
+    """FIRE's masses: the mean |diag H| of each vertex's two DOFs, at least MASS_FLOOR × their
+    mean, one column per coordinate (the Jacobi preconditioner of the phase)."""
+    import polymech as pm
+    from polymech.relaxation import fire as F
+    from polymech.relaxation.state import State
+
+    mesh = pm.generate.voronoi(200, seed=2)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+
+    class _Ctx:
+        counters = {}
+
+    m = F.vertex_masses(State(model, mesh, False), _Ctx())
+    H = model.assembler.evaluate(mesh.corner_positions(), order=2, mixed=False).hessian
+    d = np.abs(H.diagonal()).reshape(-1, 2).mean(axis=1)
+    assert m.shape == (mesh.n_vertices, 2) and np.array_equal(m[:, 0], m[:, 1])
+    np.testing.assert_allclose(m[:, 0], np.maximum(d, F.MASS_FLOOR * d.mean()), rtol=1e-12)
+    floored = m[:, 0] > d * (1 + 1e-9)
+    assert floored.any() and not floored.all()  # the floor binds somewhere, not everywhere
+    assert m[:, 0].max() / m[:, 0].min() > 3  # a Voronoi start: curvatures spread widely
