@@ -181,3 +181,25 @@ def test_fire_masses_are_per_vertex_diagonal_curvatures_with_a_floor():
     floored = m[:, 0] > d * (1 + 1e-9)
     assert floored.any() and not floored.all()  # the floor binds somewhere, not everywhere
     assert m[:, 0].max() / m[:, 0].min() > 3  # a Voronoi start: curvatures spread widely
+
+
+def test_fire_start_with_a_t2_due_renumbers_its_masses():
+    """A collapsing triangle at the start is removed by T2 before the first FIRE step; the
+    per-vertex masses follow the renumbered vertices."""
+    mesh = pm.generate.voronoi(200, seed=3)
+    tri = [c for c in np.flatnonzero(mesh.topology.sides == 3)
+           if len(pm.mesh.changes.t2_candidates(mesh, np.inf)) and c in
+           pm.mesh.changes.t2_candidates(mesh, np.inf)]
+    assert tri, "the test needs a removable triangle"
+    c = int(tri[0])
+    lo = mesh.offsets[c]
+    vs = mesh.indices[lo:lo + 3]
+    Y = mesh.corner_positions()[lo:lo + 3]
+    m = Y.mean(axis=0)
+    V = mesh.vertices.copy()
+    V[vs] += (m + 1e-2 * (Y - m)) - Y  # the triangle shrunk 100 × about its centroid
+    mesh = mesh.with_geometry(V)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+    res = pm.relax(model, mesh, fire_max_iter=20, max_iter=0)
+    assert res.n_t2 >= 1 and c in res.t2_cells
+    assert res.mesh.n_vertices < mesh.n_vertices

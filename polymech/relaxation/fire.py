@@ -147,13 +147,15 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     box_modes = state.modes
     cell_ids = state.cell_ids
     state = State(state.model, state.mesh, False, cell_ids)
-    sv = 1.0 / np.sqrt(vertex_masses(state, ctx))  # x̃ = √m x, so dx = sv · dx̃, (V, 2)
     dt_max, dt = DT_MAX, 0.1 * DT_MAX
     dt_min = 0.02 * dt
     alpha, n_pos = ALPHA0, 0
+    sv = 1.0 / np.sqrt(vertex_masses(state, ctx))  # x̃ = √m x, so dx = sv · dx̃, (V, 2)
     changes_on = opts.t1 or opts.t2
     if changes_on and topology.pending(state, opts):  # the start's short edges
         state = topology.apply(state, opts, ctx.tlog, ctx.timings) or state
+        if state.nv != len(sv):  # a T2 renumbered the vertices
+            sv = 1.0 / np.sqrt(vertex_masses(state, ctx))
     if len(box_modes):
         state = affine_box_step(state, ctx, box_modes)
     v = np.zeros((state.nv, 2))  # velocities in scaled coordinates
