@@ -129,12 +129,10 @@ class Local:
             # 2m made the products below twice as slow (0.87 against 0.41 ms, 2000 hexagons)
             a, sa = [], []
             for v, c in zip(self._vecs, self._coefs):
-                if (c >= 0).all():  # (the elasticities': s a = a, no pass)
-                    a.append(np.multiply(v, np.sqrt(c), order="C"))
-                    sa.append(a[-1])
-                else:
-                    a.append(np.multiply(v, np.sqrt(np.abs(c)), order="C"))
-                    sa.append(a[-1] * np.sign(c))
+                nonneg = bool((c >= 0).all())  # (the elasticities': s a = a, no pass)
+                x = np.multiply(v, np.sqrt(c if nonneg else np.abs(c)), order="C")
+                a.append(x)
+                sa.append(x if nonneg else x * np.sign(c))
             tmp = np.empty((M, n)) if len(a) > 1 else None
             for i in range(M):  # row i of the upper triangle: columns i … 2m − 1
                 seg = h[off[i]:off[i] + M - i]

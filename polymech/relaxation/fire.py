@@ -104,6 +104,11 @@ def vertex_masses(state, ctx) -> np.ndarray:
     return np.repeat(np.maximum(d, MASS_FLOOR * mean)[:, None], 2, axis=1)
 
 
+def _step_scale(state, ctx) -> np.ndarray:
+    """1/√m per vertex and coordinate, (V, 2): x̃ = √m x, so dx = (1/√m) dx̃."""
+    return 1.0 / np.sqrt(vertex_masses(state, ctx))
+
+
 def affine_box_step(state, ctx, modes) -> State:
     """One damped Newton step of the box strain on the affine energy (vertices carried by the
     strain); the state unchanged when it does not lower the energy."""
@@ -150,12 +155,12 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     dt_max, dt = DT_MAX, 0.1 * DT_MAX
     dt_min = 0.02 * dt
     alpha, n_pos = ALPHA0, 0
-    sv = 1.0 / np.sqrt(vertex_masses(state, ctx))  # x̃ = √m x, so dx = sv · dx̃, (V, 2)
+    sv = _step_scale(state, ctx)
     changes_on = opts.t1 or opts.t2
     if changes_on and topology.pending(state, opts):  # the start's short edges
         state = topology.apply(state, opts, ctx.tlog, ctx.timings) or state
         if state.nv != len(sv):  # a T2 renumbered the vertices
-            sv = 1.0 / np.sqrt(vertex_masses(state, ctx))
+            sv = _step_scale(state, ctx)
     if len(box_modes):
         state = affine_box_step(state, ctx, box_modes)
     v = np.zeros((state.nv, 2))  # velocities in scaled coordinates
@@ -247,7 +252,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
                         v[[x for r in ctx.tlog.t1[n1:] for x in r["edge"]]] = 0.0
                     coll = ctx.collapsed(state)
                     if state.nv != nv_old:  # (a T1 keeps the vertices and their masses)
-                        sv = 1.0 / np.sqrt(vertex_masses(state, ctx))
+                        sv = _step_scale(state, ctx)
             thr = topology.t1_threshold(state.mesh, opts)
             if len(coll):
                 out = Outcome("collapsed", state, ctx.evaluate(state, 1), coll)
@@ -265,7 +270,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         if len(box_modes) and (it + 1) % BOX_EVERY == 0:
             state = affine_box_step(state, ctx, box_modes)
         if (it + 1) % MASS_EVERY == 0:  # the masses follow the geometry
-            sv = 1.0 / np.sqrt(vertex_masses(state, ctx))
+            sv = _step_scale(state, ctx)
         if ev_trial is not None and state.mesh is trial:
             ev = ev_trial
         else:  # a topology change or a box step moved the state
