@@ -64,6 +64,16 @@ NEWTON_EXACT = 0.05
 #: zero modes (degenerate minima, the floppy manifold above p*) the step is rounding noise
 #: amplified by 1/μ
 NEWTON_MU_MIN = 1e-9
+#: Newton: a chord step (the factorization of the last Newton step whose quadratic model was
+#: exact, reused on the new gradient) is kept when it contracts max(max force, max |σ|) by this
+#: factor at least; else a Newton step follows. The damping of that factorization sets its rate
+#: (~10× per step measured on 10⁴-cell Voronoi tissue), one solve and one energy + gradient its
+#: cost (~1/6 of a Newton iteration there)
+CHORD_RATE = 0.25
+#: Newton: chord steps are on (``RelaxOptions.chord="auto"``) from this many vertices: below,
+#: a factorization costs little more than the solve and the evaluation a chord step takes, and
+#: Newton's quadratic convergence is the cheaper path
+CHORD_MIN_VERTICES = 2000
 #: hand over from the first-order (FIRE) phase to Newton when the max force is below this ×
 #: the force scale of the start and no T1 happened in the last ``FIRE_QUIET`` iterations
 FIRE_HANDOVER = 1e-2

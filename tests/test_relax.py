@@ -203,3 +203,38 @@ def test_fire_start_with_a_t2_due_renumbers_its_masses():
     res = pm.relax(model, mesh, fire_max_iter=20, max_iter=0)
     assert res.n_t2 >= 1 and c in res.t2_cells
     assert res.mesh.n_vertices < mesh.n_vertices
+
+
+def test_chord_steps_reuse_the_factorization_and_reach_the_same_minimum(monkeypatch):
+    """Chord steps (the last exact Newton step's factorization solving the next gradients)
+    replace factorizations, not the minimum: the same T1s, energy and tolerances as Newton
+    alone; "auto" turns them on from CHORD_MIN_VERTICES vertices; a chord step that does not
+    contract the residual by CHORD_RATE is refused and Newton takes over."""
+    import pytest
+
+    from polymech.errors import ParameterError
+    from polymech.relaxation import RelaxOptions, newton as nt
+
+    mesh = pm.generate.voronoi(300, seed=3)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+    off = pm.relax(model, mesh, chord="off")
+    on = pm.relax(model, mesh, chord="on")
+    assert off.status == on.status == "ok"
+    assert on.counters.get("chord_steps", 0) >= 3 and "chord_steps" not in off.counters
+    assert on.counters["factorizations"] < off.counters["factorizations"]
+    assert on.max_force <= 1e-10 and np.abs(on.stress).max() <= 1e-10
+    assert on.n_t1 == off.n_t1
+    assert on.energy == pytest.approx(off.energy, rel=1e-12)
+    assert on.n_negative_modes == 0
+    # "auto": off for these 600 vertices, on once the threshold is below them
+    assert "chord_steps" not in pm.relax(model, mesh).counters
+    monkeypatch.setattr(nt, "CHORD_MIN_VERTICES", 100)
+    assert pm.relax(model, mesh).counters.get("chord_steps", 0) >= 3
+    # no chord step contracts 10^30 times: every one is refused, Newton converges alone
+    monkeypatch.setattr(nt, "CHORD_RATE", 1e-30)
+    r = pm.relax(model, mesh, chord="on")
+    assert r.status == "ok" and r.max_force <= 1e-10
+    assert "chord_steps" not in r.counters and r.counters["chord_refused"] >= 1
+    assert r.energy == pytest.approx(off.energy, rel=1e-12)
+    with pytest.raises(ParameterError, match="chord"):
+        RelaxOptions(chord="yes")

@@ -47,7 +47,7 @@ class Context:
         self.fz = factorizer
         self.t_start = time.perf_counter()
         self.timings = {k: 0.0 for k in ("fire", "assembly", "factorization", "solve",
-                                         "line_search", "topology", "eigen")}
+                                         "line_search", "topology", "eigen", "chord")}
         self.counters = {"energy_gradient": 0, "hessian": 0}
         self.history = []
         self.tlog = TopologyLog()

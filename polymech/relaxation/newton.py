@@ -18,6 +18,14 @@ far from the tolerance) before μ is raised, and no step carries a rigid transla
 exact zero mode). Once the tolerances are met a few polishing
 steps take the state to rounding level (moduli at a residual stress σ are off by O(σ)).
 
+**Chord steps** (``RelaxOptions.chord``; on from ``CHORD_MIN_VERTICES`` vertices): after a
+step whose quadratic model was exact, the factorization of its damped matrix is kept and the
+next gradients are solved with it (modified Newton): one solve and one energy + gradient per
+step, no assembly, no factorization. A chord step is kept while it lowers the energy, folds no
+cell and contracts the residual by ``CHORD_RATE``; else a Newton step follows. Its rate is
+set by the damping of the kept factorization (~10× per step in the last iterations of a
+10⁴-cell Voronoi relaxation, where a Newton iteration costs ~6 chord steps).
+
 The phase ends with an :class:`Outcome`: ``converged`` (hand over to the stability check),
 ``topology`` (a T1 or T2 is due: the driver applies the batch and comes back; T1s of edges
 still above a quarter of the threshold are deferred to convergence, so that each symbolic
@@ -38,8 +46,9 @@ import numpy as np
 
 from .. import linalg
 from ..mesh.validate import self_intersections
-from ..tolerances import (FIRE_HANDOVER, NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0,
-                          NEWTON_MU_MIN, NEWTON_SLOW, STEP_WAIVER)
+from ..tolerances import (CHORD_MIN_VERTICES, CHORD_RATE, FIRE_HANDOVER,
+                          NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0, NEWTON_MU_MIN, NEWTON_SLOW,
+                          STEP_WAIVER)
 from . import topology
 from .escape import line_search, lowest_vertex_mode
 from .state import Step
@@ -94,10 +103,14 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
     indefinite_streak = 0
     raised_before = 0.0
     step_tol = opts.step_tol * ctx.L_ref
+    chord, ev_next = None, None
+    use_chord = opts.chord == "on" or (opts.chord == "auto"
+                                       and state.nv >= CHORD_MIN_VERTICES)
     while True:
         if ctx.n_newton >= opts.max_iter:
             return Outcome("budget", state)
-        ev = ctx.evaluate(state, 2)
+        # after an accepted chord step its evaluation (gradient and stress only) is this one's
+        ev, ev_next = (ev_next, None) if ev_next is not None else (ctx.evaluate(state, 2), None)
         maxf, smax, _ = ctx.metrics(state, ev)
         ctx.record("newton", state, ev.energy, maxf, smax)
         if maxf < 0.5 * best_f:
@@ -130,7 +143,26 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 polishing = True
             last_metric = metric
         if met and not polishing:
+            if ev.hessian_upper is None:  # the stability check takes the Hessian
+                ev = ctx.evaluate(state, 2)
             return Outcome("converged", state, ev)
+        # ------------------------------------------ chord step (the last factorization reused)
+        if chord is not None:
+            t0 = time.perf_counter()
+            trial = _chord_step(state, ev, ctx, chord, metric)
+            ctx.timings["chord"] += time.perf_counter() - t0
+            _count(ctx, "chord_steps" if trial is not None else "chord_refused")
+            if trial is None:
+                chord = None
+            else:
+                state, ev_next, last_step = trial
+                ctx.n_newton += 1
+                continue
+            if polishing:  # no cheap contraction left: rounding level, the stability check next
+                polish_left = 0
+                continue
+        if ev.hessian_upper is None:
+            ev = ctx.evaluate(state, 2)
         # ------------------------------------------ negative-curvature step (Newton creeps)
         if (opts.escape_saddles and indefinite_streak >= 4
                 and ctx.n_curvature_steps < opts.max_curvature_steps):
@@ -146,9 +178,10 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
                 ctx.n_newton += 1
                 continue
         # ------------------------------------------------------------ damped Newton step
-        step, mu, nu, raised = _damped_step(state, ev, ctx, mu, nu,
-                                            far=maxf > FAST_DAMPING_ABOVE * ctx.ftol,
-                                            indefinite=bool(raised_before))
+        step, mu, nu, raised, chord = _damped_step(state, ev, ctx, mu, nu,
+                                                   far=maxf > FAST_DAMPING_ABOVE * ctx.ftol,
+                                                   indefinite=bool(raised_before))
+        chord = chord if use_chord else None
         ctx.n_newton += 1
         raised_before = raised
         indefinite_streak = indefinite_streak + 1 if raised else 0
@@ -162,11 +195,13 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
 
 
 def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
-    """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised) or
-    (None, mu, nu, raised) when no trial was acceptable; ``raised`` is the largest μ at which
-    the damped matrix was indefinite (0 when none was). ``far``: the max force is far above the
-    tolerance (μ may fall 10×, refused steps are halved); ``indefinite``: the previous step met
-    an indefinite damped matrix (then μ falls by 3× at most)."""
+    """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised, chord) or
+    (None, mu, nu, raised, None) when no trial was acceptable; ``raised`` is the largest μ at
+    which the damped matrix was indefinite (0 when none was); ``chord`` the step's
+    factorization for :func:`_chord_step` where its quadratic model was exact (else None).
+    ``far``: the max force is far above the tolerance (μ may fall 10×, refused steps are
+    halved); ``indefinite``: the previous step met an indefinite damped matrix (then μ falls by
+    3× at most)."""
     H = ev.hessian_upper  # the upper triangle: all a factorization takes
     h_bar = linalg.diag_scale(H)
     g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
@@ -199,6 +234,7 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
         PQ = F.solve(B)
         ctx.timings["solve"] += time.perf_counter() - t0
         p = PQ[:, 0]
+        Q = S = None
         if nb:
             Q = PQ[:, 1:]
             S = D + mu * d_bar * np.eye(nb) - Xi_b.T @ Q
@@ -207,11 +243,7 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
                 raised = max(raised, mu)
                 mu *= 8.0
                 continue
-            de_m = -np.linalg.solve(S, ge - Xi_b.T @ p)
-            du = -(p + Q @ de_m)
-        else:
-            de_m = np.zeros(0)
-            du = -p
+        du, de_m = _box_solve(p, Q, S, Xi_b if nb else None, ge)
         du = du.reshape(-1, 2)
         du = du - du.mean(axis=0)  # no rigid translation: an exact zero mode of every term,
         # in which the step is rounding noise amplified by 1/μ (a drift of the whole tissue)
@@ -234,7 +266,7 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
             half = _backtrack(state, ev, step, Y) if far else None
             ctx.timings["line_search"] += time.perf_counter() - t0
             if half is not None:
-                return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised
+                return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised, None
             mu *= 4.0
             nu = 2.0
             continue
@@ -248,18 +280,79 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
             # the floppy manifold above p*) the usual ÷3 at most, so that Newton does not
             # stride along zero modes with a vanishing damping; in an indefinite region (a
             # saddle left along its negative modes) ÷10 only met a refused factorization next
-            fast = abs(rho - 1.0) < NEWTON_EXACT and far and not (indefinite or raised)
+            exact = abs(rho - 1.0) < NEWTON_EXACT
+            fast = exact and far and not (indefinite or raised)
             shrink = 0.1 if fast else max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            chord = (_Chord(F, ctx.fz.n_factorizations, Q, S, Xi_b if nb else None)
+                     if exact else None)
             mu = max(mu * shrink, NEWTON_MU_MIN)
-            return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised
+            return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised, chord
         t0 = time.perf_counter()
         half = _backtrack(state, ev, step, Y) if far else None
         ctx.timings["line_search"] += time.perf_counter() - t0
         if half is not None:  # the direction is good, the length was not: same matrix
-            return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised
+            return (state.apply(half), half.size(ctx.L_ref)), 2.0 * mu, 2.0, raised, None
         mu *= nu
         nu *= 2.0
-    return None, mu, nu, raised
+    return None, mu, nu, raised, None
+
+
+@dataclass
+class _Chord:
+    """The damped augmented matrix of an accepted Newton step whose quadratic model was exact,
+    factorized: ``F`` of H + μ h̄ I (valid while the factorizer has made ``n_fact``
+    factorizations), and of the box's Schur complement Q = F⁻¹ Ξ_b, S (nb, nb), Ξ_b."""
+
+    F: object
+    n_fact: int
+    Q: np.ndarray | None = None
+    S: np.ndarray | None = None
+    Xi_b: np.ndarray | None = None
+
+
+def _box_solve(p, Q, S, Xi_b, ge):
+    """The augmented solve's box part: (du (n,), de over the relaxed modes) from p = F⁻¹ g."""
+    if Q is None:
+        return -p, np.zeros(0)
+    de_m = -np.linalg.solve(S, ge - Xi_b.T @ p)
+    return -(p + Q @ de_m), de_m
+
+
+def _chord_step(state, ev, ctx, chord, metric):
+    r"""A chord (modified Newton) step: the gradient at ``ev`` (order 1 suffices) solved with the
+    last exact step's factorization, z = −M_old⁻¹ [g; g_e]. Accepted, as (state, its order-1
+    evaluation, step size), when it inverts and folds no cell, lowers the energy and contracts
+    max(max force, max |σ|) from ``metric`` by ``CHORD_RATE`` at least; else None (a Newton
+    step follows). Near a minimum the matrix changes by O(step) between iterations, so the
+    chord contracts nearly as fast as Newton at the cost of one solve and one energy + gradient
+    (no assembly, no factorization)."""
+    if ctx.fz.n_factorizations != chord.n_fact:
+        return None  # superseded (another factorization on the same factorizer)
+    t0 = time.perf_counter()
+    p = chord.F.solve(ev.gradient.ravel())
+    ctx.timings["solve"] += time.perf_counter() - t0
+    ge = ev.dE_de[state.modes] if chord.Q is not None else None
+    du, de_m = _box_solve(p, chord.Q, chord.S, chord.Xi_b, ge)
+    du = du.reshape(-1, 2)
+    step = Step(du - du.mean(axis=0), state.box_step(de_m))
+    dY = state.dcorners(step)
+    Y = state.corners()
+    inverted, folds = _refused(state, Y + dY)
+    if inverted or folds or not (-state.assembler.energy_change(Y, dY) > 0):
+        log.debug("chord at %.3g: %s", metric, "inverted or folded" if inverted or folds
+                  else "no decrease")
+        return None
+    new = state.moved(state.apply(step))
+    ev_new = ctx.evaluate(new, 1, mixed=True)
+    maxf, smax, _ = ctx.metrics(new, ev_new)
+    log.debug("chord: %.3g -> %.3g", metric, max(maxf, smax))
+    if not max(maxf, smax) <= CHORD_RATE * metric:
+        return None
+    return new, ev_new, step.size(ctx.L_ref)
+
+
+def _count(ctx, key):
+    ctx.counters[key] = ctx.counters.get(key, 0) + 1
 
 
 def _refused(state, Yn):

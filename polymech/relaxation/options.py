@@ -52,6 +52,12 @@ class RelaxOptions:
         ``collapsed``) unless a T2 removes it.
     polish_steps : int
         Extra Newton steps once the tolerances are met, while each gains a factor 10.
+    chord : {"auto", "on", "off"}
+        Chord steps in the Newton phase: after a Newton step whose quadratic model was exact,
+        the next gradients are solved with its factorization (one solve, no assembly, no
+        factorization) while each step contracts the residual 4× (``CHORD_RATE``).
+        ``"auto"``: on from ``CHORD_MIN_VERTICES`` vertices (10⁴-cell Voronoi, 6 seeds:
+        the same minima, a quarter fewer factorizations).
     t1 : bool
         Swap edges shorter than ``t1_threshold`` × the current mean edge length (T1
         transitions) and keep relaxing (the batch done at Newton's convergence also takes the
@@ -90,6 +96,7 @@ class RelaxOptions:
     zero_tol: float = tol.ZERO_TOL
     collapse_area: float = tol.COLLAPSE_AREA
     polish_steps: int = 3
+    chord: str = "auto"
     t1: bool = True
     t1_threshold: float = tol.T1_THRESHOLD
     t1_new_length: float = tol.T1_NEW_LENGTH
@@ -114,6 +121,9 @@ class RelaxOptions:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise ParameterError(f"RelaxOptions.{name} must be an integer >= 0, got {v!r}")
+        if self.chord not in ("auto", "on", "off"):
+            raise ParameterError(f"RelaxOptions.chord must be 'auto', 'on' or 'off', got "
+                                 f"{self.chord!r}")
         if self.first_order not in ("auto", "fire", "none"):
             raise ParameterError(f"RelaxOptions.first_order must be 'auto', 'fire' or 'none', "
                                  f"got {self.first_order!r}")

@@ -52,10 +52,14 @@ class RelaxResult:
         The tolerances used (raised to the rounding floor where needed).
     history : list of (phase, energy, max_force, max_stress)
     timings : dict
-        Seconds per stage (fire, assembly, factorization, line_search, topology, eigen, total).
+        Seconds per stage (fire, assembly, factorization, solve, line_search, topology, eigen,
+        chord, total); fire and chord are phases whose evaluations and solves are also counted
+        under assembly and solve.
     counters : dict
         Numeric factorizations, symbolic analyses, energy+gradient and Hessian assemblies,
-        FIRE steps, Newton iterations; ``fallbacks_<reason>`` (present when non-zero): returns
+        FIRE steps, Newton iterations (chord steps included: ``chord_steps`` kept,
+        ``chord_refused`` discarded, present when non-zero); ``fallbacks_<reason>`` (present
+        when non-zero): returns
         from Newton to FIRE after a big T1/T2 batch (``big_batch``), a batch met far from the
         basin (``far_batch``), slow progress far from it (``slow``) or a stall (``stalled``).
     linear : object or None
