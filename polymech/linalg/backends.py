@@ -166,11 +166,15 @@ class _PardisoHandle:
         available_backends()  # pins the MKL runtime path
         s = pypardiso.PyPardisoSolver(mtype=-2)
         s.set_iparm(1, 1)    # use the values below, defaults elsewhere
-        s.set_iparm(2, 2)    # nested dissection (METIS)
+        s.set_iparm(2, 3)    # nested dissection (parallel METIS)
         s.set_iparm(8, 0)    # no internal refinement: polymech refines itself
         s.set_iparm(10, 13)  # pivot perturbation 1e-13: shifted matrices here are regular
         s.set_iparm(11, 1)   # symmetric scaling
-        s.set_iparm(13, 1)   # symmetric weighted matching (robust for indefinite systems)
+        # no weighted matching (iparm 13 = 0, PARDISO's default for symmetric matrices): it is
+        # for saddle-point systems; these Hessians have a positive diagonal. It was half the
+        # analysis (10⁵-cell Voronoi: 3.2 -> 1.5 s with the parallel METIS), the numeric
+        # factorization and the inertia unchanged
+        s.set_iparm(13, 0)
         s.set_iparm(21, 1)   # Bunch–Kaufman 1x1 and 2x2 pivoting
         self.s = s
         self.pattern = None
