@@ -72,8 +72,9 @@ NEWTON_MU_MIN = 1e-9
 CHORD_RATE = 0.25
 #: Newton: chord steps are on (``RelaxOptions.chord="auto"``) from this many vertices: below,
 #: a factorization costs little more than the solve and the evaluation a chord step takes, and
-#: Newton's quadratic convergence is the cheaper path
-CHORD_MIN_VERTICES = 2000
+#: Newton's quadratic convergence is the cheaper path (10³-cell Voronoi, 2000 vertices, seeds
+#: 1 and 2: 1.24 / 1.76 s with chord steps against 1.17 / 1.74 s without)
+CHORD_MIN_VERTICES = 10000
 #: hand over from the first-order (FIRE) phase to Newton when the max force is below this ×
 #: the force scale of the start and no T1 happened in the last ``FIRE_QUIET`` iterations
 FIRE_HANDOVER = 1e-2
