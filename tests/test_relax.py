@@ -238,3 +238,41 @@ def test_chord_steps_reuse_the_factorization_and_reach_the_same_minimum(monkeypa
     assert r.energy == pytest.approx(off.energy, rel=1e-12)
     with pytest.raises(ParameterError, match="chord"):
         RelaxOptions(chord="yes")
+
+
+def test_local_retreat_shortens_the_step_only_at_the_cells_it_spoils(monkeypatch):
+    """A damped step that inverts or folds a few cells is shortened at their vertices only
+    (the rest of the tissue keeps its step): the result spoils no cell and lowers the energy;
+    a step that spoils more than LOCAL_CELLS of the cells is left to the damping (None)."""
+    from polymech.relaxation import newton as nt
+    from polymech.relaxation.state import State, Step
+
+    monkeypatch.setattr(nt, "LOCAL_CELLS", 0.05)
+    mesh = pm.generate.voronoi(100, seed=2)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+    st = State(model, mesh, True)
+    Y = st.corners()
+    ev = st.assembler.evaluate(Y, order=2)
+    g = ev.gradient
+    du = -0.02 * g / np.abs(g).max()  # a short descent step: spoils nothing
+    assert not len(nt._bad_cells(st, Y + st.dcorners(Step(du, np.zeros(3)))))
+    v = 105  # one vertex sent 1.5 mean edges down its own force: it folds two cells
+    du[v] = -1.5 * mesh.edge_lengths().mean() * g[v] / np.linalg.norm(g[v])
+    step = Step(du - du.mean(axis=0), np.zeros(3))
+    Yn = Y + st.dcorners(step)
+    bad = nt._bad_cells(st, Yn)
+    assert len(bad) == 2 and all(v in mesh.cell(int(b)) for b in bad)
+    trial = nt._local_retreat(st, ev, step, Y, Yn)
+    assert trial is not None
+    assert not len(nt._bad_cells(st, Y + st.dcorners(trial)))
+    assert nt._refused(st, Y + st.dcorners(trial)) == (False, [])
+    assert st.assembler.energy_change(Y, st.dcorners(trial)) < 0
+    touched = np.unique(np.concatenate([mesh.cell(int(b)) for b in bad]))
+    away = np.setdiff1d(np.arange(mesh.n_vertices), touched)
+    shift = trial.du[away] - step.du[away]  # the same step up to one rigid translation
+    np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1e-15)
+    assert np.linalg.norm(trial.du[v]) <= 0.5 * np.linalg.norm(step.du[v])
+    # a step that spoils many cells is not shortened locally
+    big = Step(-3.0 * g / np.abs(g).max(), np.zeros(3))
+    assert len(nt._bad_cells(st, Y + st.dcorners(big))) > 5
+    assert nt._local_retreat(st, ev, big, Y, Y + st.dcorners(big)) is None

@@ -12,10 +12,13 @@ steps are accepted on the ratio of actual to predicted energy decrease, the actu
 computed per element without cancellation, so the ratio stays meaningful down to forces of
 1e-12. Where the model is exact (|ρ − 1| < ``NEWTON_EXACT``), the forces are far above the
 tolerance and the damped matrix was definite, μ falls 10× (quadratic convergence); else by
-at most 3×. Steps that invert a cell or make one self-intersecting are rejected. A refused
-step (too little decrease, an inverted or folded cell) is first halved (twice at most,
-far from the tolerance) before μ is raised, and no step carries a rigid translation (an
-exact zero mode). Once the tolerances are met a few polishing
+at most 3×. Steps that invert a cell or make one self-intersecting are rejected; where they
+spoil a few cells (at most ``LOCAL_CELLS`` of them) the step is first shortened at those
+cells' vertices only (halved up to ``LOCAL_RETREAT`` times, the rest of the tissue taking its
+full step) — at 10⁵ cells some cell folds at most trials, and each refusal cost a
+factorization at a larger damping. A refused step (too little decrease, an inverted or folded
+cell) is next halved (twice at most, far from the tolerance) before μ is raised, and no step
+carries a rigid translation (an exact zero mode). Once the tolerances are met a few polishing
 steps take the state to rounding level (moduli at a residual stress σ are off by O(σ)).
 
 **Chord steps** (``RelaxOptions.chord``; on from ``CHORD_MIN_VERTICES`` vertices): after a
@@ -45,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import linalg
-from ..mesh.validate import self_intersections
+from ..mesh.validate import self_intersections, side_crossings
 from ..tolerances import (CHORD_MIN_VERTICES, CHORD_RATE, FIRE_HANDOVER,
                           NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0, NEWTON_MU_MIN, NEWTON_SLOW,
                           STEP_WAIVER)
@@ -60,6 +63,11 @@ FAST_DAMPING_ABOVE = 1e3
 
 #: halvings of a refused damped step tried before the damping is raised
 BACKTRACK = 2
+
+#: a damped step that inverts or folds at most this fraction of the cells is shortened there
+#: (halved up to ``LOCAL_RETREAT`` times at their vertices) before the whole step is
+LOCAL_CELLS = 0.01
+LOCAL_RETREAT = 4
 
 #: a Newton trial refused this many times because the same edge would turn over inside a
 #: cell (the sides before and after it crossing) ends the phase with that edge swapped (T1)
@@ -261,7 +269,15 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
                 e = _turning_edge(state.mesh, c, i, j)
                 if e is not None:
                     ctx.fold_counts[e] = ctx.fold_counts.get(e, 0) + 1
-            # far from the tolerance, the halved step first (same matrix): at 10^4 cells a
+            # the step shortened at the few cells it inverts or folds, the rest of the tissue
+            # taking it in full (same matrix): at 10⁵ cells some cell folds at most steps,
+            # and each refusal cost a factorization at a larger damping
+            local = _local_retreat(state, ev, step, Y, Y + dY)
+            if local is not None:
+                ctx.timings["line_search"] += time.perf_counter() - t0
+                _count(ctx, "local_retreats")
+                return (state.apply(local), local.size(ctx.L_ref)), mu, 2.0, raised, None
+            # far from the tolerance, the halved step next (same matrix): at 10^4 cells a
             # fifth of the factorizations were a larger damping after such a refusal
             half = _backtrack(state, ev, step, Y) if far else None
             ctx.timings["line_search"] += time.perf_counter() - t0
@@ -288,6 +304,11 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
             mu = max(mu * shrink, NEWTON_MU_MIN)
             return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised, chord
         t0 = time.perf_counter()
+        local = _local_retreat(state, ev, step, Y, Y + dY) if far else None
+        if local is not None:  # an edge it turned over spoiled the model, the rest held
+            ctx.timings["line_search"] += time.perf_counter() - t0
+            _count(ctx, "local_retreats")
+            return (state.apply(local), local.size(ctx.L_ref)), mu, 2.0, raised, None
         half = _backtrack(state, ev, step, Y) if far else None
         ctx.timings["line_search"] += time.perf_counter() - t0
         if half is not None:  # the direction is good, the length was not: same matrix
@@ -359,6 +380,58 @@ def _refused(state, Yn):
     """Why the corners ``Yn`` (nnz, 2) are no admissible state: (a cell inverted, the
     self-intersections (cell, side, side) of the folded cells)."""
     return bool((state.mesh.cell_areas(Yn) <= 0).any()), self_intersections(state.mesh, Yn)
+
+
+def _bad_cells(state, Yn, Y=None) -> np.ndarray:
+    """Ids of the cells that the corners ``Yn`` (nnz, 2) invert or fold, and (given the
+    corners ``Y`` before the step) the cells of the sides it turns over (sorted, unique): an
+    edge driven through zero length crosses the perimeter's kink, where the quadratic model
+    fails however good it is elsewhere."""
+    mesh = state.mesh
+    bad = [np.flatnonzero(mesh.cell_areas(Yn) <= 0)]
+    for b, cross, _, _ in side_crossings(mesh, Yn):
+        if cross.any():
+            bad.append(np.asarray(b.cells)[cross.any(axis=1)])
+    if Y is not None:
+        topo = mesh.topology
+        nc = topo.next_corner
+        d0, d1 = np.take(Y, nc, axis=0) - Y, np.take(Yn, nc, axis=0) - Yn
+        turned = np.einsum("ij,ij->i", d0, d1) <= 0
+        bad.append(topo.cell_of_corner[turned])
+    return np.unique(np.concatenate(bad))
+
+
+def _local_retreat(state, ev, step, Y, Yn, tries=LOCAL_RETREAT):
+    """The damped step with the vertices of the cells it inverts or folds moved by ½, ¼, … of
+    their share (the other vertices by all of theirs, the box strain unchanged; cells the
+    shortened step newly spoils join), when at most ``LOCAL_CELLS`` × the cells are spoiled and
+    the energy decrease passes ``NEWTON_ACCEPT`` against the model's prediction for the step
+    as taken; else None. A fold is local, and halving the whole step (or raising the damping)
+    for it costs the whole tissue its Newton step."""
+    mesh = state.mesh
+    bad = _bad_cells(state, Yn, Y)
+    limit = max(1, int(LOCAL_CELLS * mesh.n_cells))
+    scale = np.ones(state.nv)
+    for _ in range(tries):
+        if not 0 < len(bad) <= limit:
+            return None
+        mask = np.zeros(mesh.n_cells, dtype=bool)
+        mask[bad] = True
+        verts = np.unique(mesh.indices[np.repeat(mask, np.diff(mesh.offsets))])
+        scale[verts] *= 0.5
+        du = step.du * scale[:, None]
+        trial = Step(du - du.mean(axis=0), step.de)
+        dY = state.dcorners(trial)
+        bad = _bad_cells(state, Y + dY, Y)
+        if len(bad):
+            continue
+        pred = -state.quadratic(ev, trial)
+        if not pred > 0:
+            return None
+        actual = -state.assembler.energy_change(Y, dY)
+        log.debug("local retreat: rho %.4f at %d vertices", actual / pred, int((scale < 1).sum()))
+        return trial if actual / pred > NEWTON_ACCEPT else None
+    return None
 
 
 def _backtrack(state, ev, step, Y, tries=BACKTRACK):

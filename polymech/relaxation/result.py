@@ -58,7 +58,8 @@ class RelaxResult:
     counters : dict
         Numeric factorizations, symbolic analyses, energy+gradient and Hessian assemblies,
         FIRE steps, Newton iterations (chord steps included: ``chord_steps`` kept,
-        ``chord_refused`` discarded, present when non-zero); ``fallbacks_<reason>`` (present
+        ``chord_refused`` discarded, present when non-zero); ``local_retreats``: Newton steps
+        shortened at the few cells they would invert or fold; ``fallbacks_<reason>`` (present
         when non-zero): returns
         from Newton to FIRE after a big T1/T2 batch (``big_batch``), a batch met far from the
         basin (``far_batch``), slow progress far from it (``slow``) or a stall (``stalled``).
