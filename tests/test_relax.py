@@ -129,10 +129,11 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
     reasons = {"big_batch", "far_batch", "slow", "stalled"}
     assert {k[len("fallbacks_"):] for k in r.counters if k.startswith("fallbacks_")} <= reasons
     # each way back to FIRE is counted by its reason (which ones a path meets depends on the
-    # path: cut after 2 FIRE steps Newton is slow, after 20 it meets a T1 batch far from the
-    # basin — the topology has not settled: FIRE again, not a restart)
+    # path: cut after 2 FIRE steps Newton is slow, after 40 it meets a T1 batch far from the
+    # basin — the topology has not settled: FIRE again, not a restart; it was after 20 before
+    # Newton shortened its steps locally at the cells they fold, which moved these paths)
     assert r.counters.get("fallbacks_slow", 0) >= 1
-    r = pm.relax(model, mesh, first_order="fire", fire_max_iter=20)
+    r = pm.relax(model, mesh, first_order="fire", fire_max_iter=40)
     assert r.status == "ok", r.message
     assert r.counters.get("fallbacks_far_batch", 0) >= 1
 
@@ -262,7 +263,8 @@ def test_local_retreat_shortens_the_step_only_at_the_cells_it_spoils(monkeypatch
     Yn = Y + st.dcorners(step)
     bad = nt._bad_cells(st, Yn)
     assert len(bad) == 2 and all(v in mesh.cell(int(b)) for b in bad)
-    trial = nt._local_retreat(st, ev, step, Y, Yn)
+    retreated = np.zeros(mesh.n_vertices, dtype=bool)
+    trial = nt._local_retreat(st, ev, step, Y, Yn, retreated)
     assert trial is not None
     assert not len(nt._bad_cells(st, Y + st.dcorners(trial)))
     assert nt._refused(st, Y + st.dcorners(trial)) == (False, [])
@@ -272,7 +274,11 @@ def test_local_retreat_shortens_the_step_only_at_the_cells_it_spoils(monkeypatch
     shift = trial.du[away] - step.du[away]  # the same step up to one rigid translation
     np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1e-15)
     assert np.linalg.norm(trial.du[v]) <= 0.5 * np.linalg.norm(step.du[v])
+    # once per place: the vertices are marked, and the same step is not shortened again
+    assert retreated[v] and retreated[touched].all() and retreated.sum() == len(touched)
+    assert nt._local_retreat(st, ev, step, Y, Yn, retreated) is None
     # a step that spoils many cells is not shortened locally
     big = Step(-3.0 * g / np.abs(g).max(), np.zeros(3))
     assert len(nt._bad_cells(st, Y + st.dcorners(big))) > 5
-    assert nt._local_retreat(st, ev, big, Y, Y + st.dcorners(big)) is None
+    assert nt._local_retreat(st, ev, big, Y, Y + st.dcorners(big),
+                             np.zeros(mesh.n_vertices, dtype=bool)) is None

@@ -112,6 +112,9 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
     raised_before = 0.0
     step_tol = opts.step_tol * ctx.L_ref
     chord, ev_next = None, None
+    # vertices of a step shortened locally; with T1s off none is: a fold there is an edge going
+    # to zero that no swap can take, and the shortened steps walked the state onto it
+    retreated = np.zeros(state.nv, dtype=bool) if opts.t1 else None
     use_chord = opts.chord == "on" or (opts.chord == "auto"
                                        and state.nv >= CHORD_MIN_VERTICES)
     while True:
@@ -188,7 +191,8 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
         # ------------------------------------------------------------ damped Newton step
         step, mu, nu, raised, chord = _damped_step(state, ev, ctx, mu, nu,
                                                    far=maxf > FAST_DAMPING_ABOVE * ctx.ftol,
-                                                   indefinite=bool(raised_before))
+                                                   indefinite=bool(raised_before),
+                                                   retreated=retreated)
         chord = chord if use_chord else None
         ctx.n_newton += 1
         raised_before = raised
@@ -202,14 +206,15 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
         last_step = step[1]
 
 
-def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
+def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False, retreated=None):
     """One accepted damped Newton step: ((new mesh, step size), mu, nu, raised, chord) or
     (None, mu, nu, raised, None) when no trial was acceptable; ``raised`` is the largest μ at
     which the damped matrix was indefinite (0 when none was); ``chord`` the step's
     factorization for :func:`_chord_step` where its quadratic model was exact (else None).
     ``far``: the max force is far above the tolerance (μ may fall 10×, refused steps are
     halved); ``indefinite``: the previous step met an indefinite damped matrix (then μ falls by
-    3× at most)."""
+    3× at most); ``retreated`` (V,) bool: vertices at which a step of this phase was shortened
+    (:func:`_local_retreat`; updated), None: no local shortening."""
     H = ev.hessian_upper  # the upper triangle: all a factorization takes
     h_bar = linalg.diag_scale(H)
     g, ge = ev.gradient, (ev.dE_de[state.modes] if state.relax_box else np.zeros(0))
@@ -272,7 +277,8 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
             # the step shortened at the few cells it inverts or folds, the rest of the tissue
             # taking it in full (same matrix): at 10⁵ cells some cell folds at most steps,
             # and each refusal cost a factorization at a larger damping
-            local = _local_retreat(state, ev, step, Y, Y + dY)
+            local = (None if retreated is None
+                     else _local_retreat(state, ev, step, Y, Y + dY, retreated))
             if local is not None:
                 ctx.timings["line_search"] += time.perf_counter() - t0
                 _count(ctx, "local_retreats")
@@ -304,11 +310,6 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False):
             mu = max(mu * shrink, NEWTON_MU_MIN)
             return (state.apply(step), step.size(ctx.L_ref)), mu, 2.0, raised, chord
         t0 = time.perf_counter()
-        local = _local_retreat(state, ev, step, Y, Y + dY) if far else None
-        if local is not None:  # an edge it turned over spoiled the model, the rest held
-            ctx.timings["line_search"] += time.perf_counter() - t0
-            _count(ctx, "local_retreats")
-            return (state.apply(local), local.size(ctx.L_ref)), mu, 2.0, raised, None
         half = _backtrack(state, ev, step, Y) if far else None
         ctx.timings["line_search"] += time.perf_counter() - t0
         if half is not None:  # the direction is good, the length was not: same matrix
@@ -382,34 +383,28 @@ def _refused(state, Yn):
     return bool((state.mesh.cell_areas(Yn) <= 0).any()), self_intersections(state.mesh, Yn)
 
 
-def _bad_cells(state, Yn, Y=None) -> np.ndarray:
-    """Ids of the cells that the corners ``Yn`` (nnz, 2) invert or fold, and (given the
-    corners ``Y`` before the step) the cells of the sides it turns over (sorted, unique): an
-    edge driven through zero length crosses the perimeter's kink, where the quadratic model
-    fails however good it is elsewhere."""
+def _bad_cells(state, Yn) -> np.ndarray:
+    """Ids of the cells that the corners ``Yn`` (nnz, 2) invert or fold (sorted, unique)."""
     mesh = state.mesh
     bad = [np.flatnonzero(mesh.cell_areas(Yn) <= 0)]
     for b, cross, _, _ in side_crossings(mesh, Yn):
         if cross.any():
             bad.append(np.asarray(b.cells)[cross.any(axis=1)])
-    if Y is not None:
-        topo = mesh.topology
-        nc = topo.next_corner
-        d0, d1 = np.take(Y, nc, axis=0) - Y, np.take(Yn, nc, axis=0) - Yn
-        turned = np.einsum("ij,ij->i", d0, d1) <= 0
-        bad.append(topo.cell_of_corner[turned])
     return np.unique(np.concatenate(bad))
 
 
-def _local_retreat(state, ev, step, Y, Yn, tries=LOCAL_RETREAT):
+def _local_retreat(state, ev, step, Y, Yn, retreated, tries=LOCAL_RETREAT):
     """The damped step with the vertices of the cells it inverts or folds moved by ½, ¼, … of
     their share (the other vertices by all of theirs, the box strain unchanged; cells the
-    shortened step newly spoils join), when at most ``LOCAL_CELLS`` × the cells are spoiled and
-    the energy decrease passes ``NEWTON_ACCEPT`` against the model's prediction for the step
-    as taken; else None. A fold is local, and halving the whole step (or raising the damping)
-    for it costs the whole tissue its Newton step."""
+    shortened step newly spoils join), when at most ``LOCAL_CELLS`` × the cells are spoiled,
+    none of their vertices was shortened before in this phase (``retreated``, (V,) bool,
+    marked on success) and the energy decrease passes ``NEWTON_ACCEPT`` against the model's
+    prediction for the step as taken; else None. A fold is local, and halving the whole step
+    (or raising the damping) for it costs the whole tissue its Newton step. Once per place:
+    shortened step after shortened step towards the same fold walks the state onto it (an
+    edge driven to zero length with T1s off), where the damping turns the step away."""
     mesh = state.mesh
-    bad = _bad_cells(state, Yn, Y)
+    bad = _bad_cells(state, Yn)
     limit = max(1, int(LOCAL_CELLS * mesh.n_cells))
     scale = np.ones(state.nv)
     for _ in range(tries):
@@ -418,11 +413,13 @@ def _local_retreat(state, ev, step, Y, Yn, tries=LOCAL_RETREAT):
         mask = np.zeros(mesh.n_cells, dtype=bool)
         mask[bad] = True
         verts = np.unique(mesh.indices[np.repeat(mask, np.diff(mesh.offsets))])
+        if retreated[verts].any():
+            return None
         scale[verts] *= 0.5
         du = step.du * scale[:, None]
         trial = Step(du - du.mean(axis=0), step.de)
         dY = state.dcorners(trial)
-        bad = _bad_cells(state, Y + dY, Y)
+        bad = _bad_cells(state, Y + dY)
         if len(bad):
             continue
         pred = -state.quadratic(ev, trial)
@@ -430,7 +427,10 @@ def _local_retreat(state, ev, step, Y, Yn, tries=LOCAL_RETREAT):
             return None
         actual = -state.assembler.energy_change(Y, dY)
         log.debug("local retreat: rho %.4f at %d vertices", actual / pred, int((scale < 1).sum()))
-        return trial if actual / pred > NEWTON_ACCEPT else None
+        if not actual / pred > NEWTON_ACCEPT:
+            return None
+        retreated[scale < 1] = True
+        return trial
     return None
 
 
