@@ -345,9 +345,9 @@ def _chord_step(state, ev, ctx, chord, metric):
     last exact step's factorization, z = −M_old⁻¹ [g; g_e]. Accepted, as (state, its order-1
     evaluation, step size), when it inverts and folds no cell, lowers the energy and contracts
     max(max force, max |σ|) from ``metric`` by ``CHORD_RATE`` at least; else None (a Newton
-    step follows). Near a minimum the matrix changes by O(step) between iterations, so the
-    chord contracts nearly as fast as Newton at the cost of one solve and one energy + gradient
-    (no assembly, no factorization)."""
+    step follows). Near a minimum the matrix changes by O(step) between iterations, and the
+    chord contracts at the rate the kept factorization's damping allows (~10× per step
+    measured) for one solve and one energy + gradient (no assembly, no factorization)."""
     if ctx.fz.n_factorizations != chord.n_fact:
         return None  # superseded (another factorization on the same factorizer)
     t0 = time.perf_counter()
