@@ -96,6 +96,7 @@ def test_newton_damping_vanishes_where_the_quadratic_model_is_exact():
     near = m.with_geometry(m.vertices + 1e-2 * L * rng.standard_normal(m.vertices.shape))
     r2 = pm.relax(r.model, near, first_order="none", t1=False, t2=False)
     assert r2.status == "ok" and r2.n_fire == 0, r2.message
+    assert "local_retreats" not in r2.counters  # no local shortening with T1s off
     f = [h[2] for h in r2.history if h[0] == "newton"]
     i = next(k for k, x in enumerate(f) if x < 1e-3)
     j = next(k for k, x in enumerate(f) if x < 1e-11)
@@ -282,3 +283,9 @@ def test_local_retreat_shortens_the_step_only_at_the_cells_it_spoils(monkeypatch
     assert len(nt._bad_cells(st, Y + st.dcorners(big))) > 5
     assert nt._local_retreat(st, ev, big, Y, Y + st.dcorners(big),
                              np.zeros(mesh.n_vertices, dtype=bool)) is None
+    # in a relaxation from a Voronoi start (this one shortens 3 steps), to a true minimum
+    monkeypatch.undo()  # LOCAL_CELLS as shipped
+    start = pm.generate.voronoi(300, seed=1)
+    r = pm.relax(pm.Model.vertex_model(start, 3.5, 1.0), start)
+    assert r.status == "ok" and r.counters.get("local_retreats", 0) >= 1
+    assert r.max_force <= 1e-10 and r.n_negative_modes == 0

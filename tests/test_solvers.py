@@ -128,3 +128,27 @@ def test_upper_triangle_is_the_assembled_form_and_equals_the_full_matrix():
         y = F.solve(x[:, 0])
         A = Hc.toarray() + 0.1 * np.eye(H.shape[0])
         assert np.abs(A @ y - x[:, 0]).max() < 1e-9 * np.abs(A).max() * np.abs(y).max()
+
+
+@pytest.mark.skipif("pardiso" not in solvers.available_backends(), reason="no MKL PARDISO")
+def test_weighted_matching_is_on_for_saddle_point_systems_only():
+    """The Hessians are factorized without PARDISO's weighted matching (half the analysis);
+    a saddle-point matrix [[A, B], [Bᵀ, 0]] needs it: with it the inertia is exact and no pivot
+    is perturbed (without it, here, 173 of 380 were). The rheology's real form asks for it."""
+    from polymech.response.rheology_exact import _RealForm
+
+    n, m = 200, 180
+    A = sp.random(n, n, density=0.02, random_state=1)
+    A = A @ A.T + sp.eye(n)
+    B = sp.random(n, m, density=0.03, random_state=2) + sp.eye(n, m)
+    K = sp.bmat([[A, B], [B.T, None]]).tocsr()
+    w = np.linalg.eigvalsh(K.toarray())
+    F = solvers.Factorizer("pardiso", matching=True).factorize(K)
+    assert F.inertia == (int((w > 0).sum()), int((w < 0).sum())) == (n, m)
+    assert F.perturbed == 0
+    x = F.solve(np.ones(n + m))
+    assert np.abs(K @ x - 1.0).max() < 1e-10
+    assert not solvers.Factorizer("pardiso").matching
+    H = sp.identity(4, format="csr")
+    for swap in (False, True):
+        assert _RealForm(H, np.ones(4), swap).factorizer.matching

@@ -160,7 +160,7 @@ class Factorization:
 class _PardisoHandle:
     """One PARDISO instance: symbolic analysis kept for a fixed sparsity pattern."""
 
-    def __init__(self):
+    def __init__(self, matching=False):
         import pypardiso
 
         available_backends()  # pins the MKL runtime path
@@ -170,11 +170,12 @@ class _PardisoHandle:
         s.set_iparm(8, 0)    # no internal refinement: polymech refines itself
         s.set_iparm(10, 13)  # pivot perturbation 1e-13: shifted matrices here are regular
         s.set_iparm(11, 1)   # symmetric scaling
-        # no weighted matching (iparm 13 = 0, PARDISO's default for symmetric matrices): it is
-        # for saddle-point systems; these Hessians have a positive diagonal. It was half the
-        # analysis (10⁵-cell Voronoi: 3.2 -> 1.5 s with the parallel METIS), the numeric
-        # factorization and the inertia unchanged
-        s.set_iparm(13, 0)
+        # weighted matching only where asked (``matching``: saddle-point systems such as the
+        # real form of the complex rheology solve, whose −H block gets the inertia wrong
+        # without it); PARDISO's default for symmetric matrices is off, and for the Hessians
+        # here (a positive diagonal) it was half the analysis (10⁵-cell Voronoi: 3.2 -> 1.5 s
+        # with the parallel METIS), the numeric factorization and the inertia unchanged
+        s.set_iparm(13, 1 if matching else 0)
         s.set_iparm(21, 1)   # Bunch–Kaufman 1x1 and 2x2 pivoting
         self.s = s
         self.pattern = None
@@ -332,6 +333,10 @@ class Factorizer:
     :meth:`factorize` on the same factorizer (PARDISO keeps one numeric factorization per
     handle); use separate factorizers for factorizations that must coexist.
 
+    ``matching=True`` turns on PARDISO's symmetric weighted matching (for saddle-point
+    systems, whose zero or negative diagonal blocks need it for a right inertia; off, the
+    default, for Hessians with a positive diagonal: half the analysis time).
+
     Attributes
     ----------
     n_factorizations, n_analyses : int
@@ -340,8 +345,9 @@ class Factorizer:
         Time spent in factorizations.
     """
 
-    def __init__(self, backend="auto", n=None):
+    def __init__(self, backend="auto", n=None, matching=False):
         self.backend = resolve_backend(backend, n)
+        self.matching = bool(matching)
         if self.backend in ITERATIVE:
             raise ParameterError(f"'{self.backend}' is an iterative solver, not a factorization")
         self._handle = None
@@ -367,7 +373,7 @@ class Factorizer:
         try:
             if self.backend == "pardiso":
                 if self._handle is None:
-                    self._handle = _PardisoHandle()
+                    self._handle = _PardisoHandle(self.matching)
                 F = _Pardiso(A if sp.issparse(A) else sp.csr_matrix(A), self._handle, shift,
                              upper)
             else:

@@ -164,13 +164,10 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
             ctx.timings["chord"] += time.perf_counter() - t0
             _count(ctx, "chord_steps" if trial is not None else "chord_refused")
             if trial is None:
-                chord = None
+                chord = None  # a Newton step follows (polishing too, as without chord steps)
             else:
                 state, ev_next, last_step = trial
                 ctx.n_newton += 1
-                continue
-            if polishing:  # no cheap contraction left: rounding level, the stability check next
-                polish_left = 0
                 continue
         if ev.hessian_upper is None:
             ev = ctx.evaluate(state, 2)

@@ -108,7 +108,7 @@ class _RealForm:
         self.dH, self.dZ = dH[perm], dZ[perm]
         self.n = n
         self.swap = swap
-        self.factorizer = linalg.Factorizer("pardiso")
+        self.factorizer = linalg.Factorizer("pardiso", matching=True)  # a saddle-point form
 
     def matrix(self, omega):
         """The form at frequency ω (CSR, (2n, 2n))."""
