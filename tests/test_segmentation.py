@@ -323,6 +323,7 @@ def test_boundary_t1_swaps():
     # three-fold vertex (cells 0, 1, 3)
     k = int(np.flatnonzero((np.sort(e.cells, axis=1) == [0, 1]).all(axis=1))[0])
     assert k in changes.t1_candidates(m, 10.0)
+    assert changes.interior_frames(m.topology, [k]) is None  # (swapped on corner lists)
     new, recs = changes.t1(m, [k], 0.3)
     new.validate()
     assert recs[0]["cells"][3] == -1  # the outside in S's place

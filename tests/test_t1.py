@@ -38,6 +38,40 @@ def test_t1_swaps_preserve_the_tiling(seed):
         m = m2
 
 
+@pytest.mark.parametrize("n, seed", [(60, 3), (1000, 4)])
+def test_the_array_batch_of_swaps_equals_the_swaps_one_at_a_time(n, seed):
+    """A batch of interior swaps done with array operations gives the mesh, to the bit, and
+    the records of the corner-list swaps one after another (periodic images included), both
+    at a Voronoi start and after some relaxation; batches large enough that the greedy rule
+    skips swaps sharing a cell or a vertex."""
+    from polymech.mesh import changes
+
+    m0 = pm.generate.voronoi(n, seed=seed)
+    moved = pm.relax(pm.Model.vertex_model(m0, 3.5, 1.0), m0, fire_max_iter=15,
+                     max_iter=0).mesh
+    rng = np.random.default_rng(seed)
+    for m in (m0, moved):
+        L = m.edge_lengths()
+        for q in (0.05, 0.3):
+            cand = t1_candidates(m, np.quantile(L, q))
+            lens = rng.uniform(0.05, 0.2, len(cand)) * L.mean()
+            frames = changes.interior_frames(m.topology, cand)
+            assert frames is not None
+            a, ra = changes._t1_loop(m, cand, lens)
+            b, rb = changes._t1_batch(m, frames, lens)
+            assert ra == rb and len(ra) < len(cand)  # (the greedy rule skipped some)
+            for k in ("offsets", "indices", "images", "vertices"):
+                assert np.array_equal(getattr(a, k), getattr(b, k)), k
+            # a consistent periodic tiling (swaps taken at once may let sides cross, so no
+            # validate(): the corner-list swaps give the same mesh)
+            np.testing.assert_allclose(b.cell_areas().sum(), b.area(), rtol=1e-12)
+            e = b.topology.edges
+            assert (e.count == 2).all() and (e.cells >= 0).all()
+            # the vertex → corner table follows the corner lists
+            off, pos = b.topology.vertex_corners
+            assert (b.indices[pos] == np.repeat(np.arange(b.n_vertices), np.diff(off))).all()
+
+
 def test_t1_new_edge_is_perpendicular_and_short():
     m = pm.generate.hexagonal(4, 4)
     e = m.topology.edges

@@ -141,16 +141,159 @@ def t1(mesh: PolygonMesh, edges, new_length) -> tuple[PolygonMesh, list]:
     """Apply T1 swaps to the given edge ids (those sharing a cell or vertex with an earlier one
     in the list are skipped and left for the next call); ``new_length`` is a scalar or one
     length per edge. Returns the new mesh and a record per swap:
-    dict(edge=(a, b), cells=(P, Q, R, S), old_length, new_length)."""
+    dict(edge=(a, b), cells=(P, Q, R, S), old_length, new_length).
+
+    A batch of interior swaps (:func:`interior_frames`) is done with array operations over
+    the swaps (:func:`_t1_batch`); a batch with a boundary swap or an irregular
+    neighbourhood one swap at a time on corner lists (:func:`_t1_loop`). Both give the same
+    mesh to the bit (tested)."""
     if not len(edges):
         return mesh, []
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1)
+    lengths = np.broadcast_to(np.asarray(new_length, dtype=float), (len(edges),))
+    frames = interior_frames(mesh.topology, edges)
+    if frames is None:
+        return _t1_loop(mesh, edges, lengths)
+    return _t1_batch(mesh, frames, lengths)
+
+
+def interior_frames(topo, edges):
+    """The swap frames of interior edges at once: a dict of (K,) int arrays ``a, b, P, Q, R,
+    S`` (as :func:`swap_cells`) and the CSR positions ``pPa, pPb`` (a, b in P), ``pQa, pQb``,
+    ``pRa``, ``pSb``; None unless every edge is an interior swap with a regular
+    neighbourhood: two distinct ends, each a corner of exactly three distinct cells (P, Q and
+    one more), and R ≠ S."""
+    e = topo.edges
+    edges = np.asarray(edges, dtype=np.int64)
+    a, b = e.verts[edges, 0], e.verts[edges, 1]
+    P, Q = e.cells[edges, 0], e.cells[edges, 1]
+    off, corner = topo.vertex_corners
+    deg = np.diff(off)
+    if not ((Q >= 0).all() and (a != b).all() and (deg[a] == 3).all() and (deg[b] == 3).all()):
+        return None
+    cell = topo.cell_of_corner
+    three = np.arange(3)
+    ca = corner[off[a][:, None] + three]  # (K, 3) CSR positions of a's corners
+    cb = corner[off[b][:, None] + three]
+    cella, cellb = cell[ca], cell[cb]
+    rows = np.arange(len(edges))
+
+    def pick(pos, cells, c):  # the position whose cell is c (exactly one)
+        hit = cells == c[:, None]
+        return pos[rows, np.argmax(hit, axis=1)], hit.sum(axis=1) == 1
+
+    def other(pos, cells):  # the one corner in neither P nor Q
+        hit = (cells != P[:, None]) & (cells != Q[:, None])
+        return pos[rows, np.argmax(hit, axis=1)], hit.sum(axis=1) == 1
+
+    pPa, okPa = pick(ca, cella, P)
+    pQa, okQa = pick(ca, cella, Q)
+    pRa, okR = other(ca, cella)
+    pQb, okQb = pick(cb, cellb, Q)
+    pSb, okS = other(cb, cellb)
+    _, okPb = pick(cb, cellb, P)
+    R, S = cell[pRa], cell[pSb]
+    if not (okPa & okQa & okR & okQb & okS & okPb & (R != S)).all():
+        return None
+    return {"a": a, "b": b, "P": P, "Q": Q, "R": R, "S": S, "pPa": e.pos[edges, 0],
+            "pPb": e.pos[edges, 1], "pQa": pQa, "pQb": pQb, "pRa": pRa, "pSb": pSb}
+
+
+def _disjoint(frames) -> np.ndarray:
+    """Indices of the swaps taken, in order: each skips when it shares a cell or an end
+    vertex with a swap taken before it (greedy, as :func:`_t1_loop`)."""
+    quads = np.stack([frames[k] for k in "PQRS"], axis=1).tolist()
+    ends = np.stack([frames["a"], frames["b"]], axis=1).tolist()
+    cells, verts, take = set(), set(), []
+    for q, (p, (a, b)) in enumerate(zip(quads, ends)):
+        if cells.isdisjoint(p) and a not in verts and b not in verts:
+            cells.update(p)
+            verts.add(a)
+            verts.add(b)
+            take.append(q)
+    return np.asarray(take, dtype=np.int64)
+
+
+def _t1_batch(mesh, fr, lengths):
+    """The swaps of interior frames ``fr`` (:func:`interior_frames`) with array operations:
+    the same vertex positions and corner lists as :func:`_swap`, one swap after another.
+    Per swap P loses corner b, Q loses a, R gets b before a, S gets a before b; a and b move
+    to the new edge. Corners are renumbered by one cumulative sum over the CSR positions."""
+    take = _disjoint(fr)
+    fr = {k: v[take] for k, v in fr.items()}
+    lengths = np.asarray(lengths, dtype=float)[take]
+    a, b, P, Q = fr["a"], fr["b"], fr["P"], fr["Q"]
+    box = mesh.box if mesh.periodic else np.zeros((2, 2))
+    img = mesh.images
+    na_P, nb_P = img[fr["pPa"]], img[fr["pPb"]]
+    sQ = img[fr["pQa"]] - na_P
+    sR = img[fr["pRa"]] - na_P
+    sS = img[fr["pSb"]] - nb_P
+
+    def shift(n):  # n @ box per row, as the scalar n @ box of one swap
+        return n[:, :1] * box[0] + n[:, 1:] * box[1]
+
+    verts = mesh.vertices.copy()
+    Ya = verts[a] + shift(na_P)
+    Yb = verts[b] + shift(nb_P)
+    d = Yb - Ya
+    L = np.hypot(d[:, 0], d[:, 1])
+    t = np.where((L > 0)[:, None], d / np.where(L > 0, L, 1.0)[:, None], [0.0, 1.0])
+    perp = np.stack([-t[:, 1], t[:, 0]], axis=1)  # points into P (left of a → b)
+    mid = 0.5 * (Ya + Yb)
+    centroids = (np.add.reduceat(mesh.corner_positions(), mesh.offsets[:-1], axis=0)
+                 / np.diff(mesh.offsets)[:, None])
+    n = centroids[P] - (centroids[Q] - shift(sQ))  # from Q's centre to P's (as _swap)
+    nn = np.hypot(n[:, 0], n[:, 1])
+    along = (nn > 0) & (n[:, 0] * perp[:, 0] + n[:, 1] * perp[:, 1] > 0.1 * nn)
+    n = np.where(along[:, None], n / np.where(nn > 0, nn, 1.0)[:, None], perp)
+    half = (0.5 * lengths)[:, None] * n
+    verts[a] = (mid + half) - shift(na_P)
+    verts[b] = (mid - half) - shift(nb_P)
+    # corner lists: two deletions and two insertions per swap, so nnz stays
+    nnz = len(mesh.indices)
+    ins = np.zeros(nnz, dtype=np.int64)
+    ins[fr["pRa"]] = 1
+    ins[fr["pSb"]] = 1
+    dele = np.zeros(nnz, dtype=np.int64)
+    dele[fr["pPb"]] = 1
+    dele[fr["pQa"]] = 1
+    shift_pos = np.cumsum(ins) - (np.cumsum(dele) - dele)
+    new_of_old = np.arange(nnz) + shift_pos
+    keep = dele == 0
+    indices = np.empty(nnz, dtype=np.int64)
+    images = np.empty((nnz, 2), dtype=np.int64)
+    indices[new_of_old[keep]] = mesh.indices[keep]
+    images[new_of_old[keep]] = img[keep]
+    at_R = new_of_old[fr["pRa"]] - 1  # (b before a in R, a before b in S)
+    at_S = new_of_old[fr["pSb"]] - 1
+    indices[at_R], images[at_R] = b, nb_P + sR
+    indices[at_S], images[at_S] = a, na_P + sS
+    images[new_of_old[fr["pQb"]]] = nb_P + sQ
+    delta = np.zeros(mesh.n_cells, dtype=np.int64)
+    delta[P] -= 1
+    delta[Q] -= 1
+    delta[fr["R"]] += 1
+    delta[fr["S"]] += 1
+    offsets = mesh.offsets + np.concatenate([[0], np.cumsum(delta)])
+    new = PolygonMesh(verts, offsets, indices, images if mesh.periodic else None,
+                      mesh.box, mesh.cell_data)
+    quads = np.stack([P, Q, fr["R"], fr["S"]], axis=1).tolist()
+    records = [{"edge": (int(x), int(y)), "cells": tuple(q), "old_length": float(l),
+                "new_length": float(nl)}
+               for x, y, q, l, nl in zip(a.tolist(), b.tolist(), quads, L.tolist(),
+                                         lengths.tolist())]
+    return new, records
+
+
+def _t1_loop(mesh, edges, lengths):
+    """The swaps one at a time on corner lists (:class:`_LazyCells`), any neighbourhood."""
     topo = mesh.topology
     cells = _LazyCells(mesh)
     verts = mesh.vertices.copy()
     box = mesh.box if mesh.periodic else np.zeros((2, 2))
     touched_cells, touched_verts = set(), set()
     records = []
-    lengths = np.broadcast_to(np.asarray(new_length, dtype=float), (len(edges),))
     # corner means of the cells as they are: a swap only reads those of cells no earlier swap
     # of the batch touched (their corners have not moved)
     centroids = (np.add.reduceat(mesh.corner_positions(), mesh.offsets[:-1], axis=0)

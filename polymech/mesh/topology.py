@@ -206,11 +206,18 @@ class Topology:
                      count=count, side=inverse)
 
     @cached_property
-    def vertex_cells(self) -> tuple[np.ndarray, np.ndarray]:
-        """CSR (offsets (V+1,), cells) of the cells around each vertex."""
+    def vertex_corners(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR (offsets (V+1,), positions) of the corners of each vertex: the CSR positions
+        (into ``indices``) where each vertex appears, ascending."""
         order = np.argsort(self.indices, kind="stable")
         counts = np.bincount(self.indices, minlength=self.n_vertices)
         off = np.concatenate([[0], np.cumsum(counts)])
+        return off, order
+
+    @cached_property
+    def vertex_cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR (offsets (V+1,), cells) of the cells around each vertex."""
+        off, order = self.vertex_corners
         return off, self.cell_of_corner[order]
 
     @cached_property

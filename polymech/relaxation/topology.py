@@ -119,13 +119,28 @@ def _record_t1(recs, mesh, new_mesh, model, cell_ids, tlog):
     model = model.rebind(new_mesh)
     e_new = model.assembler.cell_energies(new_mesh.corner_positions(), quads[inside])
     dE = np.where(inside, (e_new - e_old)[np.maximum(quads, 0)], 0.0).sum(axis=1)
-    for r, d in zip(recs, dE):
-        key = frozenset(int(cell_ids[c]) for c in r["cells"] if c >= 0)
+    start_ids = np.where(inside, cell_ids[np.maximum(quads, 0)], -1)
+    for r, d, key, ids in zip(recs, dE.tolist(), _quad_keys(quads, cell_ids),
+                              start_ids.tolist()):
         tlog.swap_count[key] = tlog.swap_count.get(key, 0) + 1
-        r["cells"] = tuple(int(cell_ids[c]) if c >= 0 else -1 for c in r["cells"])
-        r["energy_change"] = float(d)
+        r["cells"] = tuple(ids)
+        r["energy_change"] = d
     tlog.t1.extend(recs)
     return model
+
+
+def _quads(topo, edges) -> np.ndarray:
+    """The cells (P, Q, R, S) around each edge to swap, (K, 4) (−1: the outside)."""
+    fr = changes.interior_frames(topo, edges)
+    if fr is not None:
+        return np.stack([fr[k] for k in "PQRS"], axis=1)
+    return np.array([changes.swap_cells(topo, i) for i in edges], dtype=np.int64)
+
+
+def _quad_keys(quads, cell_ids):
+    """The hysteresis key of each quadruple (K, 4): the frozenset of its start-mesh cell ids."""
+    ids = np.where(quads >= 0, cell_ids[np.maximum(quads, 0)], -1).tolist()
+    return [frozenset(c for c in row if c >= 0) for row in ids]
 
 
 def pending(state, opts, urgent=False) -> bool:
@@ -181,10 +196,8 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
             extra = changes.t1_candidates(mesh, np.inf, among=forced)
             cand = np.concatenate([cand, np.setdiff1d(extra, cand)])
         if len(cand):
-            topo = mesh.topology
             lens = np.empty(len(cand))
-            for q, i in enumerate(cand):
-                key = frozenset(int(cell_ids[c]) for c in changes.swap_cells(topo, i) if c >= 0)
+            for q, key in enumerate(_quad_keys(_quads(mesh.topology, cand), cell_ids)):
                 k = tlog.swap_count.get(key, 0)
                 lens[q] = min(opts.t1_new_length * thr * 2.0 ** min(k, 30),
                               0.5 * thr / opts.t1_threshold)
