@@ -100,7 +100,7 @@ def csr_area(corners, offsets, nxt=None):
         nxt[offsets[1:] - 1] = offsets[:-1]
     mean = np.add.reduceat(corners, offsets[:-1], axis=0) / sides[:, None]
     Y = corners - np.repeat(mean, sides, axis=0)
-    return 0.5 * np.add.reduceat(_cross(Y, Y[nxt]), offsets[:-1])
+    return 0.5 * np.add.reduceat(_cross(Y, gather(Y, nxt)), offsets[:-1])
 
 
 def polygon_centroid(Y):

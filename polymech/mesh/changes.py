@@ -92,32 +92,33 @@ def t1_candidates(mesh: PolygonMesh, threshold, among=None) -> np.ndarray:
         return short
     topo = mesh.topology
     e = topo.edges
-    off, _ = topo.vertex_cells
+    off, corner = topo.vertex_corners
     deg = np.diff(off)
     sides = topo.sides
-    ok = []
-    on_bnd = None
-    for i in short[np.argsort(L[short])]:
-        a, b = e.verts[i]
-        P, Q = e.cells[i]
-        if a != b and (Q < 0 or deg[a] == 2 or deg[b] == 2):
-            if on_bnd is None:
-                on_bnd = np.zeros(len(deg), dtype=bool)
-                on_bnd[topo.boundary_vertices] = True
-            if _boundary_swappable(topo, deg, sides, on_bnd, a, b, P, Q):
-                ok.append(i)
-            continue
-        if a == b or Q < 0 or deg[a] != 3 or deg[b] != 3:
-            continue
-        if sides[P] < 4 or sides[Q] < 4:
-            continue
-        ca, cb = set(_cells_at(topo, a).tolist()), set(_cells_at(topo, b).tolist())
-        R = ca - {P, Q}
-        S = cb - {P, Q}
-        if len(R) != 1 or len(S) != 1 or R == S or len(ca) != 3 or len(cb) != 3:
-            continue
-        ok.append(i)
-    return np.asarray(ok, dtype=int)
+    short = short[np.argsort(L[short])]
+    a, b = e.verts[short, 0], e.verts[short, 1]
+    P, Q = e.cells[short, 0], e.cells[short, 1]
+    at_boundary = (a != b) & ((Q < 0) | (deg[a] == 2) | (deg[b] == 2))
+    # interior: both ends trivalent with three distinct cells, P and Q among them (so the
+    # third cells R and S are unique), R ≠ S, and P and Q keep at least three sides
+    ok = (a != b) & ~at_boundary & (deg[a] == 3) & (deg[b] == 3)
+    ok &= (sides[P] >= 4) & (sides[np.maximum(Q, 0)] >= 4)
+    cell = topo.cell_of_corner
+    three = np.arange(3)
+    rest = []
+    for v in (a, b):
+        c = cell[corner[np.where(ok, off[v], 0)[:, None] + three]]  # (K, 3)
+        ok &= (c[:, 0] != c[:, 1]) & (c[:, 0] != c[:, 2]) & (c[:, 1] != c[:, 2])
+        pq = (c == P[:, None]) | (c == Q[:, None])
+        ok &= pq.sum(axis=1) == 2
+        rest.append(c[np.arange(len(c)), np.argmax(~pq, axis=1)])
+    ok &= rest[0] != rest[1]
+    if at_boundary.any():
+        on_bnd = np.zeros(len(deg), dtype=bool)
+        on_bnd[topo.boundary_vertices] = True
+        for q in np.flatnonzero(at_boundary):
+            ok[q] = _boundary_swappable(topo, deg, sides, on_bnd, a[q], b[q], P[q], Q[q])
+    return short[ok].astype(int)
 
 
 def _boundary_swappable(topo, deg, sides, on_bnd, a, b, P, Q) -> bool:

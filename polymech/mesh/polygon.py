@@ -160,7 +160,7 @@ class PolygonMesh:
     def cell_perimeters(self) -> np.ndarray:
         """Cell perimeters, (C,)."""
         y = self.corner_positions()
-        d = y[self.topology.next_corner] - y
+        d = geo.gather(y, self.topology.next_corner) - y
         return np.add.reduceat(geo.lengths(d), self.offsets[:-1])
 
     def cell_centroids(self) -> np.ndarray:

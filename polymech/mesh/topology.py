@@ -162,22 +162,28 @@ class Topology:
         unusually large image steps."""
         a = self.indices
         nx = self.next_corner
-        b = a[nx]
-        d = self.images[nx] - self.images  # image of b relative to a, seen from this cell
+        b = np.take(a, nx)
+        # image of b relative to a, seen from this cell; per component (1-D gathers by
+        # np.take: fancy row indexing of the (nnz, 2) images cost 3 × as much)
+        ix = np.ascontiguousarray(self.images[:, 0])
+        iy = np.ascontiguousarray(self.images[:, 1])
+        dx = np.take(ix, nx) - ix
+        dy = np.take(iy, nx) - iy
         if directed:
             flip = np.zeros(len(a), dtype=bool)
         else:
             # canonical orientation: smaller vertex first; equal vertices: positive image step
-            flip = (a > b) | ((a == b) & ((d[:, 0] < 0) | ((d[:, 0] == 0) & (d[:, 1] < 0))))
+            flip = (a > b) | ((a == b) & ((dx < 0) | ((dx == 0) & (dy < 0))))
         lo = np.where(flip, b, a)
         hi = np.where(flip, a, b)
-        dd = np.where(flip[:, None], -d, d)
+        sign = 1 - 2 * flip.astype(np.int64)
+        dx *= sign
+        dy *= sign
         V = max(self.n_vertices, 1)
-        if len(dd) == 0 or (np.abs(dd).max() < 8 and V < 2**24):
-            key = ((lo * V + hi) * 16 + (dd[:, 0] + 8)) * 16 + (dd[:, 1] + 8)
+        if len(a) == 0 or (max(np.abs(dx).max(), np.abs(dy).max()) < 8 and V < 2**24):
+            key = ((lo * V + hi) * 16 + (dx + 8)) * 16 + (dy + 8)
         else:  # pragma: no cover - exotic meshes with long image steps
-            _, key = np.unique(np.stack([lo, hi, dd[:, 0], dd[:, 1]], 1), axis=0,
-                               return_inverse=True)
+            _, key = np.unique(np.stack([lo, hi, dx, dy], 1), axis=0, return_inverse=True)
             key = key.reshape(-1)
         return key, flip
 
