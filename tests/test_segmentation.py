@@ -343,6 +343,38 @@ def test_boundary_t1_swaps():
     assert sorted(back.topology.sides) == sorted(m.topology.sides)
 
 
+def test_interior_swaps_of_an_open_patch_as_one_array_batch():
+    """On an open patch (boundary edges with one cell) the interior swaps go as one array
+    batch: the same mesh as one at a time, and the edge table carried over (count 1 at the
+    boundary) equals the one built from scratch."""
+    from scipy.spatial import cKDTree
+
+    from polymech.mesh.topology import Topology
+
+    rng = np.random.default_rng(2)
+    seeds = rng.uniform([0, 0], SHAPE, size=(250, 2))
+    ii, jj = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
+    _, lab = cKDTree(seeds).query(np.column_stack([ii.ravel() + 0.5, jj.ravel() + 0.5]))
+    m, _ = labels_to_mesh((lab + 1).reshape(SHAPE))
+    L = m.edge_lengths()
+    cand = changes.t1_candidates(m, np.quantile(L, 0.3))
+    inner = [c for c in cand if changes.interior_frames(m.topology, [c]) is not None]
+    assert len(inner) > 10 and len(inner) < len(cand)  # (some are boundary swaps)
+    lens = 0.1 * L.mean()
+    one, r1 = changes._t1_loop(m, np.array(inner), np.full(len(inner), lens))
+    new, r2 = changes.t1(m, inner, lens)
+    assert r1 == r2
+    for k in ("offsets", "indices", "images", "vertices"):
+        assert np.array_equal(getattr(one, k), getattr(new, k)), k
+    t = new.topology
+    assert "edges" in t.__dict__ and (t.edges.count == 1).any()
+    f = Topology(t.offsets, t.indices, t.images, t.n_vertices)
+    for k in ("pos", "verts", "cells", "count", "side"):
+        assert np.array_equal(getattr(t.edges, k), getattr(f.edges, k)), k
+    for x, y in zip(t.vertex_corners, f.vertex_corners):
+        assert np.array_equal(x, y)
+
+
 def test_bulk_estimate_removes_the_boundary_layer():
     per = pm.generate.hexagonal(12, 12)
     Y = per.corner_positions()

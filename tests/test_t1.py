@@ -5,6 +5,7 @@ import pytest
 
 import polymech as pm
 from polymech.mesh.changes import t1, t1_candidates
+from polymech.mesh.topology import Topology
 
 
 def _check_tiling(m):
@@ -67,9 +68,16 @@ def test_the_array_batch_of_swaps_equals_the_swaps_one_at_a_time(n, seed):
             np.testing.assert_allclose(b.cell_areas().sum(), b.area(), rtol=1e-12)
             e = b.topology.edges
             assert (e.count == 2).all() and (e.cells >= 0).all()
-            # the vertex → corner table follows the corner lists
-            off, pos = b.topology.vertex_corners
-            assert (b.indices[pos] == np.repeat(np.arange(b.n_vertices), np.diff(off))).all()
+            # the edge table and the vertex → corner map carried over from the old topology
+            # equal those built from scratch
+            t = b.topology
+            assert "edges" in t.__dict__ and "vertex_corners" in t.__dict__
+            f = Topology(t.offsets, t.indices, t.images, t.n_vertices)
+            for k in ("pos", "verts", "cells", "count", "side"):
+                assert np.array_equal(getattr(t.edges, k), getattr(f.edges, k)), k
+            for x, y in zip(t.vertex_corners, f.vertex_corners):
+                assert np.array_equal(x, y)
+            assert np.array_equal(t.trivalent_edges, f.trivalent_edges)
 
 
 def test_t1_new_edge_is_perpendicular_and_short():

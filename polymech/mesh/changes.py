@@ -279,12 +279,104 @@ def _t1_batch(mesh, fr, lengths):
     offsets = mesh.offsets + np.concatenate([[0], np.cumsum(delta)])
     new = PolygonMesh(verts, offsets, indices, images if mesh.periodic else None,
                       mesh.box, mesh.cell_data)
+    _carry_topology(mesh.topology, new.topology, fr, new_of_old, at_R, at_S)
     quads = np.stack([P, Q, fr["R"], fr["S"]], axis=1).tolist()
     records = [{"edge": (int(x), int(y)), "cells": tuple(q), "old_length": float(l),
                 "new_length": float(nl)}
                for x, y, q, l, nl in zip(a.tolist(), b.tolist(), quads, L.tolist(),
                                          lengths.tolist())]
     return new, records
+
+
+def _carry_topology(old, new, fr, new_of_old, at_R, at_S):
+    """Give ``new`` (the topology after a batch of interior swaps ``fr``) its edge table and
+    vertex → corner map from those of ``old``, without a sort over all sides; the same arrays
+    as built from scratch (tested). ``new_of_old``: new CSR position of every kept corner;
+    ``at_R``, ``at_S``: the positions of the inserted corners (b in R, a in S).
+
+    Per swap three edges go (a–b, b–y, a–w) and three come (a–y between P and S, b–w between
+    Q and R, the new a–b between R and S); every other edge keeps its two sides, whose
+    positions move by ``new_of_old`` (increasing, so the first owner stays first). Edge ids
+    follow the sorted keys: the kept keys and the new ones are merged. Nothing is filled (the
+    tables are built on first use as before) when ``old`` has not built them, or where the
+    keys do not pack (:func:`~polymech.mesh.topology.side_key`)."""
+    from .topology import Edges, side_key
+
+    d = old.__dict__
+    if not (d.get("_packed_keys") and "edges" in d and "vertex_corners" in d):
+        return
+    e, keys_old = d["edges"], d["edge_keys"]
+    N = new_of_old
+    prev = old.prev_corner
+    nxt, cell, ind, img = new.next_corner, new.cell_of_corner, new.indices, new.images
+    # the two sides (new positions) of each new edge: a–y, b–w, a–b
+    one = np.concatenate([N[fr["pPa"]], N[fr["pQb"]], at_S])
+    two = np.concatenate([N[prev[fr["pSb"]]], N[prev[fr["pRa"]]], at_R])
+
+    def key(p):
+        q = nxt[p]
+        return side_key(ind[p], ind[q], img[q, 0] - img[p, 0], img[q, 1] - img[p, 1],
+                        new.n_vertices)[0]
+
+    k1, k2 = key(one), key(two)
+    if k1 is None or k2 is None or not np.array_equal(k1, k2):  # pragma: no cover
+        return
+    gone = np.concatenate([e.side[fr["pPa"]], e.side[fr["pPb"]], e.side[fr["pQa"]]])
+    kept = np.ones(len(keys_old), dtype=bool)
+    kept[gone] = False
+    kept_keys = keys_old[kept]
+    srt = np.argsort(k1, kind="stable")
+    ks = k1[srt]
+    at = np.searchsorted(kept_keys, ks)
+    clash = (at < len(kept_keys)) & (kept_keys[np.minimum(at, len(kept_keys) - 1)] == ks)
+    if (kept.sum() + len(ks) != len(keys_old) or clash.any()
+            or (len(ks) > 1 and (ks[1:] == ks[:-1]).any())):  # pragma: no cover
+        return
+    fid = np.empty(len(ks), dtype=np.int64)
+    fid[srt] = at + np.arange(len(ks))  # edge id of each new edge
+    kid = np.arange(len(kept_keys)) + np.searchsorted(ks, kept_keys)  # of each kept edge
+    E = len(keys_old)
+    first = np.empty(E, dtype=np.int64)
+    cells = np.empty((E, 2), dtype=np.int64)
+    count = np.empty(E, dtype=np.int64)
+    keys = np.empty(E, dtype=np.int64)
+    first[kid] = N[e.pos[kept, 0]]
+    cells[kid] = e.cells[kept]
+    count[kid] = e.count[kept]
+    keys[kid] = kept_keys
+    lo, hi = np.minimum(one, two), np.maximum(one, two)
+    first[fid] = lo
+    cells[fid, 0], cells[fid, 1] = cell[lo], cell[hi]
+    count[fid] = 2
+    keys[fid] = k1
+    new_id = np.full(E, -1, dtype=np.int64)
+    new_id[kept] = kid
+    stay = np.ones(len(N), dtype=bool)
+    stay[fr["pPb"]] = False
+    stay[fr["pQa"]] = False
+    side = np.empty(len(N), dtype=np.int64)
+    side[N[stay]] = new_id[e.side[stay]]
+    side[one] = fid
+    side[two] = fid
+    if (side < 0).any():  # pragma: no cover - (a side left without its edge)
+        return
+    second = nxt[first]
+    new.__dict__["edges"] = Edges(pos=np.stack([first, second], axis=1),
+                                  verts=np.stack([ind[first], ind[second]], axis=1),
+                                  cells=cells, count=count, side=side)
+    new.__dict__["edge_keys"] = keys
+    new.__dict__["_packed_keys"] = True
+    # vertex → corners: the same degrees; a's corner in Q becomes its new one in S, b's in P
+    # its new one in R; every list stays ascending but those of a and b (re-sorted)
+    off, order = d["vertex_corners"]
+    order = N[order]
+    three = np.arange(3)
+    for v, lost, got in ((fr["a"], fr["pQa"], at_S), (fr["b"], fr["pPb"], at_R)):
+        rows = off[v][:, None] + three
+        hit = d["vertex_corners"][1][rows] == lost[:, None]
+        order[rows[hit]] = got
+        order[rows] = np.sort(order[rows], axis=1)
+    new.__dict__["vertex_corners"] = (off, order)
 
 
 def _t1_loop(mesh, edges, lengths):

@@ -66,6 +66,30 @@ class Edges:
         return len(self.verts)
 
 
+def side_key_fits(n_vertices, n_sides=1) -> bool:
+    """Do the packed side keys of :func:`side_key` fit an int64 for this many vertices?"""
+    return n_vertices < 2**24 or n_sides == 0
+
+
+def side_key(a, b, dx, dy, n_vertices, directed=False):
+    """Packed int64 keys of sides a → b with image step (dx, dy) (int arrays (n,)):
+    ``((lo V + hi) 16 + dx + 8) 16 + dy + 8`` in the canonical orientation (smaller vertex
+    first; equal vertices: positive image step) unless ``directed``; and the flip flags.
+    The key is None where an image step reaches 8 or V ≥ 2²⁴ (no packed key)."""
+    if directed:
+        flip = np.zeros(len(a), dtype=bool)
+    else:
+        flip = (a > b) | ((a == b) & ((dx < 0) | ((dx == 0) & (dy < 0))))
+    if len(a) and (max(np.abs(dx).max(), np.abs(dy).max()) >= 8
+                   or not side_key_fits(n_vertices)):
+        return None, flip
+    lo = np.where(flip, b, a)
+    hi = np.where(flip, a, b)
+    sign = 1 - 2 * flip.astype(np.int64)
+    V = max(int(n_vertices), 1)
+    return ((lo * V + hi) * 16 + (sign * dx + 8)) * 16 + (sign * dy + 8), flip
+
+
 class Topology:
     """Connectivity of a polygon mesh; every property is computed once and cached.
 
@@ -169,27 +193,22 @@ class Topology:
         iy = np.ascontiguousarray(self.images[:, 1])
         dx = np.take(ix, nx) - ix
         dy = np.take(iy, nx) - iy
-        if directed:
-            flip = np.zeros(len(a), dtype=bool)
-        else:
-            # canonical orientation: smaller vertex first; equal vertices: positive image step
-            flip = (a > b) | ((a == b) & ((dx < 0) | ((dx == 0) & (dy < 0))))
-        lo = np.where(flip, b, a)
-        hi = np.where(flip, a, b)
-        sign = 1 - 2 * flip.astype(np.int64)
-        dx *= sign
-        dy *= sign
-        V = max(self.n_vertices, 1)
-        if len(a) == 0 or (max(np.abs(dx).max(), np.abs(dy).max()) < 8 and V < 2**24):
-            key = ((lo * V + hi) * 16 + (dx + 8)) * 16 + (dy + 8)
-        else:  # pragma: no cover - exotic meshes with long image steps
-            _, key = np.unique(np.stack([lo, hi, dx, dy], 1), axis=0, return_inverse=True)
+        key, flip = side_key(a, b, dx, dy, self.n_vertices, directed)
+        packed = key is not None
+        if not packed:  # pragma: no cover - exotic meshes with long image steps
+            lo, hi = np.where(flip, b, a), np.where(flip, a, b)
+            sign = 1 - 2 * flip.astype(np.int64)
+            _, key = np.unique(np.stack([lo, hi, sign * dx, sign * dy], 1), axis=0,
+                               return_inverse=True)
             key = key.reshape(-1)
+        if not directed:
+            self.__dict__["_packed_keys"] = packed
         return key, flip
 
     @cached_property
     def edges(self) -> Edges:
-        """Unique edges; each cell side (corner → next corner) maps to one of them."""
+        """Unique edges; each cell side (corner → next corner) maps to one of them, in the
+        order of their keys (:func:`side_key`)."""
         key, _ = self.side_keys()
         order = np.argsort(key, kind="stable")
         ks = key[order]
@@ -208,6 +227,8 @@ class Topology:
         nx = self.next_corner
         pos = np.stack([first, nx[first]], axis=1)
         a = self.indices
+        if self.__dict__.get("_packed_keys"):
+            self.__dict__["edge_keys"] = ks[start]  # sorted, for an update after T1s
         return Edges(pos=pos, verts=np.stack([a[first], a[nx[first]]], axis=1), cells=cells,
                      count=count, side=inverse)
 
