@@ -58,6 +58,7 @@ def test_the_array_batch_of_swaps_equals_the_swaps_one_at_a_time(n, seed):
             lens = rng.uniform(0.05, 0.2, len(cand)) * L.mean()
             frames = changes.interior_frames(m.topology, cand)
             assert frames is not None
+            assert m.topology.trivalent_edges is not None  # (built: carried over below)
             a, ra = changes._t1_loop(m, cand, lens)
             b, rb = changes._t1_batch(m, frames, lens)
             assert ra == rb and len(ra) < len(cand)  # (the greedy rule skipped some)
@@ -71,7 +72,7 @@ def test_the_array_batch_of_swaps_equals_the_swaps_one_at_a_time(n, seed):
             # the edge table and the vertex → corner map carried over from the old topology
             # equal those built from scratch
             t = b.topology
-            assert "edges" in t.__dict__ and "vertex_corners" in t.__dict__
+            assert {"edges", "vertex_corners", "trivalent_edges"} <= set(t.__dict__)
             f = Topology(t.offsets, t.indices, t.images, t.n_vertices)
             for k in ("pos", "verts", "cells", "count", "side"):
                 assert np.array_equal(getattr(t.edges, k), getattr(f.edges, k)), k

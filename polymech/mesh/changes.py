@@ -377,6 +377,21 @@ def _carry_topology(old, new, fr, new_of_old, at_R, at_S):
         order[rows[hit]] = got
         order[rows] = np.sort(order[rows], axis=1)
     new.__dict__["vertex_corners"] = (off, order)
+    three_old = d.get("trivalent_edges")
+    if three_old is not None:  # the three edges at each vertex, ascending ids
+        K = len(fr["a"])
+        f_ay, f_bw, f_ab = fid[:K], fid[K:2 * K], fid[2 * K:]
+        y, w = ind[nxt[N[fr["pPa"]]]], ind[nxt[N[fr["pQb"]]]]
+        three = new_id[three_old]
+        for v, got in ((fr["a"], (f_ay, f_ab)), (fr["b"], (f_bw, f_ab)), (y, (f_ay,)),
+                       (w, (f_bw,))):
+            row = three[v]
+            lost = row < 0
+            if not (lost.sum(axis=1) == len(got)).all():  # pragma: no cover
+                return
+            row[lost] = np.stack(got, axis=1).ravel()
+            three[v] = np.sort(row, axis=1)
+        new.__dict__["trivalent_edges"] = three
 
 
 def _t1_loop(mesh, edges, lengths):
