@@ -259,13 +259,17 @@ def _t1_batch(mesh, fr, lengths):
     dele = np.zeros(nnz, dtype=np.int64)
     dele[fr["pPb"]] = 1
     dele[fr["pQa"]] = 1
-    shift_pos = np.cumsum(ins) - (np.cumsum(dele) - dele)
-    new_of_old = np.arange(nnz) + shift_pos
-    keep = dele == 0
-    indices = np.empty(nnz, dtype=np.int64)
-    images = np.empty((nnz, 2), dtype=np.int64)
-    indices[new_of_old[keep]] = mesh.indices[keep]
-    images[new_of_old[keep]] = img[keep]
+    ins -= dele
+    new_of_old = np.cumsum(ins)  # + (the deletions before, not at, each position)
+    new_of_old += dele
+    new_of_old += np.arange(nnz)
+    keep = np.flatnonzero(dele == 0)
+    # every new corner's old position (the inserted ones written below): one 1-D scatter,
+    # then gathers by np.take (fancy row indexing of the (nnz, 2) images costs 6 × as much)
+    src = np.zeros(nnz, dtype=np.int64)
+    src[np.take(new_of_old, keep)] = keep
+    indices = np.take(mesh.indices, src)
+    images = np.take(img, src, axis=0)
     at_R = new_of_old[fr["pRa"]] - 1  # (b before a in R, a before b in S)
     at_S = new_of_old[fr["pSb"]] - 1
     indices[at_R], images[at_R] = b, nb_P + sR
@@ -340,8 +344,9 @@ def _carry_topology(old, new, fr, new_of_old, at_R, at_S):
     cells = np.empty((E, 2), dtype=np.int64)
     count = np.empty(E, dtype=np.int64)
     keys = np.empty(E, dtype=np.int64)
-    first[kid] = N[e.pos[kept, 0]]
-    cells[kid] = e.cells[kept]
+    first[kid] = np.take(N, e.pos[:, 0][kept])
+    for j in (0, 1):  # (per column: fancy row indexing of (E, 2) costs ~4 × as much)
+        cells[kid, j] = e.cells[:, j][kept]
     count[kid] = e.count[kept]
     keys[kid] = kept_keys
     lo, hi = np.minimum(one, two), np.maximum(one, two)
@@ -355,14 +360,16 @@ def _carry_topology(old, new, fr, new_of_old, at_R, at_S):
     stay[fr["pPb"]] = False
     stay[fr["pQa"]] = False
     side = np.empty(len(N), dtype=np.int64)
-    side[N[stay]] = new_id[e.side[stay]]
+    stay = np.flatnonzero(stay)
+    side[np.take(N, stay)] = np.take(new_id, np.take(e.side, stay))
     side[one] = fid
     side[two] = fid
     if (side < 0).any():  # pragma: no cover - (a side left without its edge)
         return
-    second = nxt[first]
+    second = np.take(nxt, first)
     new.__dict__["edges"] = Edges(pos=np.stack([first, second], axis=1),
-                                  verts=np.stack([ind[first], ind[second]], axis=1),
+                                  verts=np.stack([np.take(ind, first), np.take(ind, second)],
+                                                 axis=1),
                                   cells=cells, count=count, side=side)
     new.__dict__["edge_keys"] = keys
     new.__dict__["_packed_keys"] = True
