@@ -75,6 +75,11 @@ CHORD_RATE = 0.25
 #: Newton's quadratic convergence is the cheaper path (10³-cell Voronoi, 2000 vertices, seeds
 #: 1 and 2: 1.24 / 1.76 s with chord steps against 1.17 / 1.74 s without)
 CHORD_MIN_VERTICES = 10000
+#: Newton applies the deferred T1 batch once the max force is below this × the force scale
+#: (or at convergence, whichever comes first), not after polishing to the tolerance: the
+#: batch kicks the forces back up to O(0.1–1), and the last iterations to 1e-10 and the
+#: polishing steps were spent for nothing (10⁵ cells: ~4 factorizations of ~4 s per batch)
+DEFER_NEAR = 1e-5
 #: hand over from the first-order (FIRE) phase to Newton when the max force is below this ×
 #: the force scale of the start and no T1 happened in the last ``FIRE_QUIET`` iterations
 FIRE_HANDOVER = 1e-2

@@ -49,7 +49,7 @@ import numpy as np
 
 from .. import linalg
 from ..mesh.validate import self_intersections, side_crossings
-from ..tolerances import (CHORD_MIN_VERTICES, CHORD_RATE, FIRE_HANDOVER,
+from ..tolerances import (CHORD_MIN_VERTICES, CHORD_RATE, DEFER_NEAR, FIRE_HANDOVER,
                           NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0, NEWTON_MU_MIN, NEWTON_SLOW,
                           STEP_WAIVER)
 from . import topology
@@ -143,9 +143,10 @@ def newton(state, ctx, slow_exit=True) -> Outcome:
         met = maxf <= ctx.ftol and smax <= ctx.stol and (
             last_step <= step_tol
             or (maxf <= STEP_WAIVER * ctx.ftol and smax <= STEP_WAIVER * ctx.stol))
-        if met and (opts.t1 or opts.t2) and topology.pending(state, opts):
-            ctx.at_convergence = True
-            return Outcome("topology", state, ev)  # the deferred swaps, before any polish
+        near = met or (maxf <= DEFER_NEAR * ctx.force_scale and smax <= 1e3 * ctx.stol)
+        if near and (opts.t1 or opts.t2) and topology.pending(state, opts):
+            ctx.at_convergence = True  # the deferred swaps, before the last iterations
+            return Outcome("topology", state, ev)
         polishing = False
         if met:
             if (polish_left > 0 and metric > 1e-15
