@@ -127,7 +127,7 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
     r = pm.relax(model, mesh, first_order="fire", fire_max_iter=2)
     assert r.status == "ok", r.message
     assert r.n_fire > 2
-    reasons = {"big_batch", "far_batch", "slow", "stalled"}
+    reasons = {"big_batch", "far_batch", "kicked_batch", "slow", "stalled"}
     assert {k[len("fallbacks_"):] for k in r.counters if k.startswith("fallbacks_")} <= reasons
     # each way back to FIRE is counted by its reason (which ones a path meets depends on the
     # path: cut after 2 FIRE steps Newton is slow, after 40 it meets a T1 batch far from the
@@ -137,6 +137,23 @@ def test_slow_newton_far_from_the_basin_hands_back_to_fire():
     r = pm.relax(model, mesh, first_order="fire", fire_max_iter=40)
     assert r.status == "ok", r.message
     assert r.counters.get("fallbacks_far_batch", 0) >= 1
+
+
+def test_a_deferred_batch_that_kicks_the_forces_up_is_settled_by_fire(monkeypatch):
+    """The T1 batch Newton defers to near convergence can raise the max force above FIRE's
+    hand-over force; FIRE then settles it before Newton goes on (``fallbacks_kicked_batch``),
+    and the relaxation still ends at a true minimum. With a hand-over force no batch reaches,
+    no such fallback happens."""
+    from polymech.relaxation import driver
+
+    mesh = pm.generate.voronoi(300, seed=6)
+    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
+    r = pm.relax(model, mesh)
+    assert r.status == "ok" and r.max_force <= 1e-10 and r.n_negative_modes == 0
+    assert r.counters.get("fallbacks_kicked_batch", 0) >= 1
+    monkeypatch.setattr(driver, "FIRE_HANDOVER", 1e6)
+    r = pm.relax(model, mesh)
+    assert r.status == "ok" and "fallbacks_kicked_batch" not in r.counters
 
 
 def test_no_fire_move_turns_an_edge(monkeypatch):

@@ -108,6 +108,8 @@ class Context:
                                 "elapsed": time.perf_counter() - self.t_start,
                                 "final": final})
 
-    def collapsed(self, state):
-        """Cells below the collapse area (× the start's mean area)."""
-        return np.flatnonzero(state.mesh.cell_areas() < self.opts.collapse_area * self.a_ref)
+    def collapsed(self, state, areas=None):
+        """Cells below the collapse area (× the start's mean area); ``areas`` (C,): the cell
+        areas of ``state`` where an evaluation has them (else the mesh's)."""
+        a = state.mesh.cell_areas() if areas is None else areas
+        return np.flatnonzero(a < self.opts.collapse_area * self.a_ref)

@@ -136,10 +136,17 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             # long steps there keep shrinking edges (10⁴ cells, seed 2: 9 and 11 Newton
             # iterations at forces ~1, a T1 batch each, before the slow exit) — FIRE again
             big = batch > BIG_BATCH * state.mesh.n_cells
+            f_far = FIRE_HANDOVER * ctx.force_scale
             far = (not big and not at_convergence and use_fire and out.evaluation is not None
-                   and ctx.metrics(state, out.evaluation)[0] > FIRE_HANDOVER * ctx.force_scale)
-            if (big or far) and ctx.n_fallbacks < MAX_FALLBACKS:
-                _fallback(ctx, "big_batch" if big else "far_batch")
+                   and ctx.metrics(state, out.evaluation)[0] > f_far)
+            # the deferred batch, done near convergence, that kicked the forces above the
+            # hand-over force: FIRE settles them (10⁵ cells: five Newton iterations of 4–23 s
+            # at forces 0.2–0.6 before the slow exit, against ~50 FIRE steps of 0.1 s)
+            kicked = (not big and at_convergence and use_fire
+                      and ctx.n_fallbacks < MAX_FALLBACKS
+                      and ctx.metrics(state, ctx.evaluate(state, 1, mixed=False))[0] > f_far)
+            if (big or far or kicked) and ctx.n_fallbacks < MAX_FALLBACKS:
+                _fallback(ctx, "big_batch" if big else "far_batch" if far else "kicked_batch")
                 phase, fire_budget = "fire", FALLBACK_STEPS
             continue
         if out.kind == "collapsed":

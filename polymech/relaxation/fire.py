@@ -233,6 +233,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         if not bad:
             state = state.moved(trial)
             quiet += 1
+        ev_new = None  # the evaluation after a topology change (with the areas)
         if due:
             coll = ctx.collapsed(state)
             if changes_on and topology.pending(state, opts):
@@ -250,7 +251,9 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
                         v = np.zeros((state.nv, 2))
                     else:  # T1 keeps vertex ids; the swapped pairs start at rest
                         v[[x for r in ctx.tlog.t1[n1:] for x in r["edge"]]] = 0.0
-                    coll = ctx.collapsed(state)
+                    # the new state's evaluation, needed next, carries its areas
+                    ev_new, ev_mesh = ctx.evaluate(state, 1, mixed=False, areas=True), state.mesh
+                    coll = ctx.collapsed(state, ev_new.cell_areas)
                     if state.nv != nv_old:  # (a T1 keeps the vertices and their masses)
                         sv = _step_scale(state, ctx)
             thr = topology.t1_threshold(state.mesh, opts)
@@ -273,6 +276,8 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
             sv = _step_scale(state, ctx)
         if ev_trial is not None and state.mesh is trial:
             ev = ev_trial
+        elif ev_new is not None and state.mesh is ev_mesh:
+            ev = ev_new
         else:  # a topology change or a box step moved the state
             ev = ctx.evaluate(state, 1, mixed=False)
     if out is None:

@@ -432,12 +432,12 @@ def _local_retreat(state, ev, step, Y, Yn, retreated, tries=LOCAL_RETREAT):
     return None
 
 
-def _backtrack(state, ev, step, Y, tries=BACKTRACK):
+def _backtrack(state, ev, step, Y, tries=None):
     """The damped step halved up to ``tries`` times until its actual energy decrease exceeds
     ``NEWTON_ACCEPT`` × the predicted one (a quadratic model that fails at full length along
     soft, strongly anharmonic directions, as near the rigidity transition, still holds at a
     fraction of it); None when none does. Spares a factorization at a larger damping."""
-    for _ in range(tries):
+    for _ in range(BACKTRACK if tries is None else tries):
         step = step * 0.5
         pred = -state.quadratic(ev, step)
         if not (pred > 0):
