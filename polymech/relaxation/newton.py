@@ -61,8 +61,12 @@ log = logging.getLogger(__name__)
 #: the damping falls 10× per exact step only while the max force exceeds this × the tolerance
 FAST_DAMPING_ABOVE = 1e3
 
-#: halvings of a refused damped step tried before the damping is raised
-BACKTRACK = 2
+#: halvings of a refused damped step tried before the damping is raised (an energy change
+#: each, against a factorization for a larger damping: at 10⁵ cells, after a T1 batch, the
+#: damping otherwise rose 2000× over six factorizations with the step length barely
+#: changing; 4 against 2: 327 against 349 s, 39 against 44 factorizations; at 10⁴ the same
+#: paths)
+BACKTRACK = 4
 
 #: a damped step that inverts or folds at most this fraction of the cells is shortened there
 #: (halved up to ``LOCAL_RETREAT`` times at their vertices) before the whole step is
