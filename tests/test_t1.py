@@ -81,6 +81,27 @@ def test_the_array_batch_of_swaps_equals_the_swaps_one_at_a_time(n, seed):
             assert np.array_equal(t.trivalent_edges, f.trivalent_edges)
 
 
+def test_a_swap_against_a_clockwise_cell_is_refused():
+    """A cell listed clockwise next to the edge: no array batch (the frames check that Q runs
+    the edge b → a), and the swap-by-swap path raises, naming the edge (found by review: the
+    batch path returned a corrupted mesh)."""
+    from polymech.errors import MeshError
+    from polymech.mesh import changes
+
+    m0 = pm.generate.voronoi(30, seed=1)
+    off, ind, img = m0.offsets, m0.indices.copy(), m0.images.copy()
+    c = 5
+    ind[off[c]:off[c + 1]] = ind[off[c]:off[c + 1]][::-1]
+    img[off[c]:off[c + 1]] = img[off[c]:off[c + 1]][::-1]
+    m = pm.PolygonMesh(m0.vertices, off, ind, img, m0.box)
+    e = m.topology.edges
+    k = [i for i in range(e.n) if e.cells[i, 1] == c]  # c is Q: it should run b → a
+    assert k
+    assert changes.interior_frames(m.topology, k[:1]) is None
+    with pytest.raises(MeshError, match="orientation"):
+        t1(m, k[:1], 0.05)
+
+
 def test_t1_new_edge_is_perpendicular_and_short():
     m = pm.generate.hexagonal(4, 4)
     e = m.topology.edges

@@ -163,7 +163,7 @@ def interior_frames(topo, edges):
     S`` (as :func:`swap_cells`) and the CSR positions ``pPa, pPb`` (a, b in P), ``pQa, pQb``,
     ``pRa``, ``pSb``; None unless every edge is an interior swap with a regular
     neighbourhood: two distinct ends, each a corner of exactly three distinct cells (P, Q and
-    one more), and R ≠ S."""
+    one more), R ≠ S, and Q running the edge b → a."""
     e = topo.edges
     edges = np.asarray(edges, dtype=np.int64)
     a, b = e.verts[edges, 0], e.verts[edges, 1]
@@ -194,7 +194,10 @@ def interior_frames(topo, edges):
     pSb, okS = other(cb, cellb)
     _, okPb = pick(cb, cellb, P)
     R, S = cell[pRa], cell[pSb]
-    if not (okPa & okQa & okR & okQb & okS & okPb & (R != S)).all():
+    # Q runs b → a (else the corner lists disagree on the orientation: the swap-by-swap path
+    # raises on it)
+    ccw = topo.next_corner[pQb] == pQa
+    if not (okPa & okQa & okR & okQb & okS & okPb & (R != S) & ccw).all():
         return None
     return {"a": a, "b": b, "P": P, "Q": Q, "R": R, "S": S, "pPa": e.pos[edges, 0],
             "pPb": e.pos[edges, 1], "pQa": pQa, "pQb": pQb, "pRa": pRa, "pSb": pSb}
