@@ -4,8 +4,9 @@ r"""Ground states: :func:`relax` composes the phases of a relaxation.
    T2 checks every few steps, until the topology has settled.
 2. **Newton** (:mod:`~polymech.relaxation.newton`) at a fixed topology, reusing the factorization's
    symbolic analysis; a T1/T2 that becomes due ends the phase, the driver applies the batch and
-   Newton resumes (after a large batch, or a batch met far from the basin, FIRE first; the
-   deferred batch at convergence also takes the edges just above the threshold). A stall, or
+   Newton resumes (after a large batch, a batch met far from the basin, or a deferred batch
+   that raised the forces above FIRE's hand-over force, FIRE first; the deferred batch, done
+   near convergence, also takes the edges just above the threshold). A stall, or
    slow progress far from the basin (when the relaxation began with FIRE), falls back to FIRE.
 3. **Stability** (:mod:`~polymech.relaxation.stability`): the converged state's pinned Hessian and
    box Schur complement; a negative mode is left by a line search along it

@@ -62,7 +62,9 @@ class RelaxResult:
         shortened at the few cells they would invert or fold; ``fallbacks_<reason>`` (present
         when non-zero): returns
         from Newton to FIRE after a big T1/T2 batch (``big_batch``), a batch met far from the
-        basin (``far_batch``), slow progress far from it (``slow``) or a stall (``stalled``).
+        basin (``far_batch``), the deferred batch near convergence raising the max force above
+        FIRE's hand-over force (``kicked_batch``), slow progress far from the basin (``slow``)
+        or a stall (``stalled``).
     linear : object or None
         The final stability check (:class:`polymech.relaxation.stability.Stability`): the
         factorization of the pinned Hessian and the solves H⁺Ξ, which the Schur moduli of the
