@@ -234,7 +234,7 @@ def _t1_batch(mesh, fr, lengths):
     sR = img[fr["pRa"]] - na_P
     sS = img[fr["pSb"]] - nb_P
 
-    def shift(n):  # n @ box per row, as the scalar n @ box of one swap
+    def shift(n):  # n @ box per row, as _image_shift of one swap
         return n[:, :1] * box[0] + n[:, 1:] * box[1]
 
     verts = mesh.vertices.copy()
@@ -596,6 +596,12 @@ def _find(cell, v):
                     "topology around a T1/T2)")
 
 
+def _image_shift(n, box):
+    """n @ box for one image n (2,) as two products and one sum (not a BLAS call, which may
+    fuse them): the swaps one at a time and the array batch round alike."""
+    return n[0] * box[0] + n[1] * box[1]
+
+
 def _swap(cells, verts, box, a, b, P, Q, R, S, new_length, centroids):
     cP, cR = cells[P], cells[R]
     cQ = cells[Q] if Q >= 0 else None  # None: the outside (a boundary swap)
@@ -604,8 +610,8 @@ def _swap(cells, verts, box, a, b, P, Q, R, S, new_length, centroids):
     if (ia + 1) % len(cP) != ib:  # P must run a → b
         return None
     na_P, nb_P = np.array(cP[ia][1]), np.array(cP[ib][1])
-    Ya = verts[a] + na_P @ box
-    Yb = verts[b] + nb_P @ box
+    Ya = verts[a] + _image_shift(na_P, box)
+    Yb = verts[b] + _image_shift(nb_P, box)
     d = Yb - Ya
     L = float(np.hypot(*d))
     t = d / L if L > 0 else np.array([0.0, 1.0])
@@ -618,15 +624,15 @@ def _swap(cells, verts, box, a, b, P, Q, R, S, new_length, centroids):
         # the new edge separates R and S and joins P's side to Q's: it runs along the line
         # from Q's centre to P's (perpendicular to the old edge in a regular tiling)
         cPc = centroids[P]  # corner means in each cell's own frame
-        cQc = centroids[Q] - sQ @ box
+        cQc = centroids[Q] - _image_shift(sQ, box)
         n = cPc - cQc
         nn = float(np.hypot(*n))
-        n = n / nn if nn > 0 and n @ perp > 0.1 * nn else perp
+        n = n / nn if nn > 0 and n[0] * perp[0] + n[1] * perp[1] > 0.1 * nn else perp
     Ya_new = mid + 0.5 * new_length * n  # a' on P's side
     Yb_new = mid - 0.5 * new_length * n  # b' on Q's side
     sR = np.array(cR[_find(cR, a)][1]) - na_P
-    verts[a] = Ya_new - na_P @ box
-    verts[b] = Yb_new - nb_P @ box
+    verts[a] = Ya_new - _image_shift(na_P, box)
+    verts[b] = Yb_new - _image_shift(nb_P, box)
 
     def img(n):
         return tuple(int(x) for x in n)
