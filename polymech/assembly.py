@@ -57,6 +57,21 @@ GROUP_ENTRIES = 2 * 10**7
 SLOT_CACHE_LIMIT = 4 * 10**7
 
 
+_PAIR_INDEX: dict = {}
+
+
+def _corner_pair_index(m) -> np.ndarray:
+    """(m, m) position of each corner pair (i, j), i ≤ j, in ``np.triu_indices(m)`` order
+    (−1 below the diagonal); cached."""
+    t = _PAIR_INDEX.get(m)
+    if t is None:
+        t = np.full((m, m), -1, dtype=np.int64)
+        ti, tj = np.triu_indices(m)
+        t[ti, tj] = np.arange(len(ti))
+        _PAIR_INDEX[m] = t
+    return t
+
+
 @dataclass
 class ElementSet:
     """One dense block family: cells of one side count, or all edges.
@@ -72,8 +87,9 @@ class ElementSet:
         Vertex ids.
     terms : tuple
         The terms of this support.
-    pairs : ndarray (n, m, m) or None
-        CSR data slot of each local vertex-pair block (set with the pattern).
+    pairs : ndarray (n, m(m+1)/2) or None
+        CSR data slot of each local vertex-pair block of corners i ≤ j, in the order of
+        ``np.triu_indices(m)`` (set with the pattern).
     """
 
     support: str
@@ -189,9 +205,9 @@ class Assembler:
         ``ubase = ustart(a) + 2 rank(b | a)``, degᵤ(a) the number of neighbours b ≥ a."""
         V = self.topology.n_vertices
         keys = []
-        for s in self.sets:
-            vi = s.verts[:, :, None]
-            vj = s.verts[:, None, :]
+        for s in self.sets:  # corner pairs i ≤ j only: the packed entries need no others
+            ti, tj = np.triu_indices(s.m)
+            vi, vj = s.verts[:, ti], s.verts[:, tj]
             keys.append((np.minimum(vi, vj) * V + np.maximum(vi, vj)).ravel())
         srt = np.sort(np.concatenate(keys))
         uniq = srt[np.concatenate([[True], srt[1:] != srt[:-1]])]  # (np.unique hashes: slow)
@@ -211,7 +227,7 @@ class Assembler:
         ubase = indptr[2 * a].astype(np.int64) + 2 * rank
         for s, k in zip(self.sets, keys):
             pos = np.searchsorted(uniq, k)
-            s.pairs = ubase[pos].astype(dtype).reshape(len(s.ids), s.m, s.m)
+            s.pairs = ubase[pos].astype(dtype).reshape(len(s.ids), -1)
         self._udeg = (2 * degu - 1).astype(dtype)
         cols = np.empty(nnz, dtype=dtype)
         c0 = (2 * b).astype(dtype)
@@ -279,7 +295,7 @@ class Assembler:
         lay = packed_layout(s.m)
         i, j, a, b = lay.i, lay.j, lay.a[:, None], lay.b[:, None]
         verts = s.verts[lo:hi].T  # (m, n)
-        base = np.moveaxis(s.pairs[lo:hi], 0, -1)[i, j].astype(np.int64)  # (P, n)
+        base = s.pairs[lo:hi].T[_corner_pair_index(s.m)[i, j]].astype(np.int64)  # (P, n)
         vi, vj = verts[i], verts[j]
         swap = (vi > vj) | ((vi == vj) & (a > b))
         row_vertex = np.minimum(vi, vj)
