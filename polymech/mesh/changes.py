@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import MeshError
 from .polygon import PolygonMesh
+from .topology import Edges, side_key
 
 log = logging.getLogger(__name__)
 
@@ -307,8 +308,6 @@ def _carry_topology(old, new, fr, new_of_old, at_R, at_S):
     follow the sorted keys: the kept keys and the new ones are merged. Nothing is filled (the
     tables are built on first use as before) when ``old`` has not built them, or where the
     keys do not pack (:func:`~polymech.mesh.topology.side_key`)."""
-    from .topology import Edges, side_key
-
     d = old.__dict__
     if not (d.get("_packed_keys") and "edges" in d and "vertex_corners" in d):
         return

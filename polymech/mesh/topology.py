@@ -66,9 +66,15 @@ class Edges:
         return len(self.verts)
 
 
-def side_key_fits(n_vertices, n_sides=1) -> bool:
-    """Do the packed side keys of :func:`side_key` fit an int64 for this many vertices?"""
-    return n_vertices < 2**24 or n_sides == 0
+def _canonical(a, b, dx, dy, directed):
+    """(lo, hi, dx, dy, flip) of sides a → b with image step (dx, dy): the smaller vertex
+    first (equal vertices: positive image step) unless ``directed``."""
+    if directed:
+        flip = np.zeros(len(a), dtype=bool)
+    else:
+        flip = (a > b) | ((a == b) & ((dx < 0) | ((dx == 0) & (dy < 0))))
+    sign = 1 - 2 * flip.astype(np.int64)
+    return np.where(flip, b, a), np.where(flip, a, b), sign * dx, sign * dy, flip
 
 
 def side_key(a, b, dx, dy, n_vertices, directed=False):
@@ -76,18 +82,11 @@ def side_key(a, b, dx, dy, n_vertices, directed=False):
     ``((lo V + hi) 16 + dx + 8) 16 + dy + 8`` in the canonical orientation (smaller vertex
     first; equal vertices: positive image step) unless ``directed``; and the flip flags.
     The key is None where an image step reaches 8 or V ≥ 2²⁴ (no packed key)."""
-    if directed:
-        flip = np.zeros(len(a), dtype=bool)
-    else:
-        flip = (a > b) | ((a == b) & ((dx < 0) | ((dx == 0) & (dy < 0))))
-    if len(a) and (max(np.abs(dx).max(), np.abs(dy).max()) >= 8
-                   or not side_key_fits(n_vertices)):
+    lo, hi, dx, dy, flip = _canonical(a, b, dx, dy, directed)
+    if len(a) and (max(np.abs(dx).max(), np.abs(dy).max()) >= 8 or n_vertices >= 2**24):
         return None, flip
-    lo = np.where(flip, b, a)
-    hi = np.where(flip, a, b)
-    sign = 1 - 2 * flip.astype(np.int64)
     V = max(int(n_vertices), 1)
-    return ((lo * V + hi) * 16 + (sign * dx + 8)) * 16 + (sign * dy + 8), flip
+    return ((lo * V + hi) * 16 + (dx + 8)) * 16 + (dy + 8), flip
 
 
 class Topology:
@@ -196,10 +195,8 @@ class Topology:
         key, flip = side_key(a, b, dx, dy, self.n_vertices, directed)
         packed = key is not None
         if not packed:  # pragma: no cover - exotic meshes with long image steps
-            lo, hi = np.where(flip, b, a), np.where(flip, a, b)
-            sign = 1 - 2 * flip.astype(np.int64)
-            _, key = np.unique(np.stack([lo, hi, sign * dx, sign * dy], 1), axis=0,
-                               return_inverse=True)
+            lo, hi, cx, cy, _ = _canonical(a, b, dx, dy, directed)
+            _, key = np.unique(np.stack([lo, hi, cx, cy], 1), axis=0, return_inverse=True)
             key = key.reshape(-1)
         if not directed:
             self.__dict__["_packed_keys"] = packed

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import linalg
-from ..mesh.validate import self_intersections, side_crossings
+from ..mesh.validate import side_crossings
 from ..tolerances import (CHORD_MIN_VERTICES, CHORD_RATE, DEFER_NEAR, FIRE_HANDOVER,
                           NEWTON_ACCEPT, NEWTON_EXACT, NEWTON_MU0, NEWTON_MU_MIN, NEWTON_SLOW,
                           STEP_WAIVER)
@@ -270,7 +270,7 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False, retreated=
         t0 = time.perf_counter()
         dY = state.dcorners(step)
         Y = state.corners()
-        inverted, folds = _refused(state, Y + dY)
+        inverted, folds, spoiled = _spoiled(state, Y + dY)
         if inverted or folds:
             for c, i, j in folds:
                 e = _turning_edge(state.mesh, c, i, j)
@@ -280,7 +280,7 @@ def _damped_step(state, ev, ctx, mu, nu, far=False, indefinite=False, retreated=
             # taking it in full (same matrix): at 10⁵ cells some cell folds at most steps,
             # and each refusal cost a factorization at a larger damping
             local = (None if retreated is None
-                     else _local_retreat(state, ev, step, Y, Y + dY, retreated))
+                     else _local_retreat(state, ev, step, Y, Y + dY, retreated, bad=spoiled))
             if local is not None:
                 ctx.timings["line_search"] += time.perf_counter() - t0
                 _count(ctx, "local_retreats")
@@ -379,23 +379,33 @@ def _count(ctx, key):
     ctx.counters[key] = ctx.counters.get(key, 0) + 1
 
 
+def _spoiled(state, Yn):
+    """Why the corners ``Yn`` (nnz, 2) are no admissible state, from one area pass and one
+    side-crossing pass: (a cell inverted, the first self-intersection (cell, side, side) of
+    each side-count bucket — :func:`~polymech.mesh.validate.self_intersections` —, the ids of
+    every cell inverted or folded, sorted and unique)."""
+    mesh = state.mesh
+    inverted = np.flatnonzero(mesh.cell_areas(Yn) <= 0)
+    folds, bad = [], [inverted]
+    for b, cross, i, j in side_crossings(mesh, Yn):
+        if cross.any():
+            c, k = np.argwhere(cross)[0]
+            folds.append((int(b.cells[c]), int(i[k]), int(j[k])))
+            bad.append(np.asarray(b.cells)[cross.any(axis=1)])
+    return len(inverted) > 0, folds, np.unique(np.concatenate(bad))
+
+
 def _refused(state, Yn):
-    """Why the corners ``Yn`` (nnz, 2) are no admissible state: (a cell inverted, the
-    self-intersections (cell, side, side) of the folded cells)."""
-    return bool((state.mesh.cell_areas(Yn) <= 0).any()), self_intersections(state.mesh, Yn)
+    """(a cell inverted, the self-intersections (cell, side, side)) of the corners ``Yn``."""
+    return _spoiled(state, Yn)[:2]
 
 
 def _bad_cells(state, Yn) -> np.ndarray:
     """Ids of the cells that the corners ``Yn`` (nnz, 2) invert or fold (sorted, unique)."""
-    mesh = state.mesh
-    bad = [np.flatnonzero(mesh.cell_areas(Yn) <= 0)]
-    for b, cross, _, _ in side_crossings(mesh, Yn):
-        if cross.any():
-            bad.append(np.asarray(b.cells)[cross.any(axis=1)])
-    return np.unique(np.concatenate(bad))
+    return _spoiled(state, Yn)[2]
 
 
-def _local_retreat(state, ev, step, Y, Yn, retreated, tries=LOCAL_RETREAT):
+def _local_retreat(state, ev, step, Y, Yn, retreated, tries=LOCAL_RETREAT, bad=None):
     """The damped step with the vertices of the cells it inverts or folds moved by ½, ¼, … of
     their share (the other vertices by all of theirs, the box strain unchanged; cells the
     shortened step newly spoils join), when at most ``LOCAL_CELLS`` × the cells are spoiled,
@@ -404,9 +414,10 @@ def _local_retreat(state, ev, step, Y, Yn, retreated, tries=LOCAL_RETREAT):
     prediction for the step as taken; else None. A fold is local, and halving the whole step
     (or raising the damping) for it costs the whole tissue its Newton step. Once per place:
     shortened step after shortened step towards the same fold walks the state onto it (an
-    edge driven to zero length with T1s off), where the damping turns the step away."""
+    edge driven to zero length with T1s off), where the damping turns the step away.
+    ``bad``: the cells ``Yn`` spoils, where the caller has them (:func:`_spoiled`)."""
     mesh = state.mesh
-    bad = _bad_cells(state, Yn)
+    bad = _bad_cells(state, Yn) if bad is None else bad
     limit = max(1, int(LOCAL_CELLS * mesh.n_cells))
     scale = np.ones(state.nv)
     for _ in range(tries):
