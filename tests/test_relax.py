@@ -306,3 +306,50 @@ def test_local_retreat_shortens_the_step_only_at_the_cells_it_spoils(monkeypatch
     r = pm.relax(pm.Model.vertex_model(start, 3.5, 1.0), start)
     assert r.status == "ok" and r.counters.get("local_retreats", 0) >= 1
     assert r.max_force <= 1e-10 and r.n_negative_modes == 0
+
+
+def test_soft_mode_count_is_the_inertia_of_the_shifted_hessian():
+    """``driver.soft_modes`` (one factorization of H − b·h̄·I) counts the eigenvalues below
+    b × the mean |diagonal| less the rigid modes, as a dense eigendecomposition does, on a
+    relaxed tissue near the rigidity transition (p0 = 3.9, where there are soft modes)."""
+    from polymech import linalg
+    from polymech.relaxation.driver import soft_modes
+
+    m = pm.generate.voronoi(200, seed=1)
+    r = pm.relax(pm.Model.vertex_model(m, 3.9, 1.0), m)
+    assert r.status == "ok", r.message
+    ev = r.model.assembler.evaluate(r.mesh.corner_positions(), order=2, mixed=False)
+    H = ev.hessian.toarray()
+    w = np.linalg.eigvalsh(H)
+    h = np.abs(np.diag(H)).mean()
+    fz = linalg.Factorizer("dense")
+    counts = []
+    for below in (1e-4, 1e-3, 1e-2):
+        # no eigenvalue sits at the threshold (the count is well defined)
+        assert np.abs(w / h - below).min() > 1e-3 * below
+        counts.append(soft_modes(ev.hessian_upper, fz, 2, below=below))
+        assert counts[-1] == int((w < below * h).sum()) - 2
+    assert counts[0] < counts[1] < counts[2]  # there are soft modes, more at a higher bar
+
+
+def test_a_budget_exit_says_how_the_state_creeps_and_counts_its_soft_modes(monkeypatch):
+    """Out of Newton iterations with no edge sliding onto its kink: the message gives the
+    energy fall over the last Newton evaluations and the soft modes of the final state
+    (``counters['soft_modes']``, the dense count), and keeps the reason first."""
+    from polymech.relaxation import driver
+
+    monkeypatch.setattr(driver, "SOFT_MODE", 1e-3)  # soft modes at this size and budget
+    m = pm.generate.voronoi(200, seed=1)
+    r = pm.relax(pm.Model.vertex_model(m, 3.9, 1.0), m, max_iter=60)
+    assert r.status == "not_converged"
+    assert r.message.startswith("no convergence in 60 Newton iterations; the energy fell by")
+    ev = r.model.assembler.evaluate(r.mesh.corner_positions(), order=2, mixed=False)
+    H = ev.hessian.toarray()
+    w = np.linalg.eigvalsh(H)
+    n_soft = int((w < 1e-3 * np.abs(np.diag(H)).mean()).sum()) - 2
+    assert n_soft > 0
+    assert r.counters["soft_modes"] == n_soft
+    assert f"the Hessian has {n_soft} soft mode(s)" in r.message
+    fall = float(r.message.split("the energy fell by ")[1].split(" ")[0])
+    newton = [h for h in r.history if h[0] == "newton"]
+    assert fall == float(f"{newton[-driver.CREEP_WINDOW][1] - r.energy:.2g}")

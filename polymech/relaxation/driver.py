@@ -252,6 +252,61 @@ def _sliding_edge(ctx, state, ev, lengths):
     return k
 
 
+#: Hessian eigenvalues below this × its mean diagonal are soft modes (the diagnosis of a
+#: relaxation that ran out of Newton iterations)
+SOFT_MODE = 1e-6
+#: the Newton iterations over which that diagnosis reports the energy change
+CREEP_WINDOW = 50
+
+
+def soft_modes(H, fz, rigid, below=None):
+    """Eigenvalues of the vertex Hessian ``H`` (its sorted upper triangle, CSR) below
+    ``below`` (default ``SOFT_MODE``) × its mean |diagonal|, less the ``rigid`` zero modes
+    (two translations; an open patch's rotation too): the inertia of one factorization of
+    H − below·h̄·I by the factorizer ``fz``. None where the backend reports no inertia or
+    cannot factorize."""
+    below = SOFT_MODE if below is None else below
+    try:
+        F = fz.factorize(H, shift=-below * linalg.diag_scale(H), upper=True)
+    except np.linalg.LinAlgError:
+        return None
+    if F.inertia is None:
+        return None
+    return max(0, int(F.inertia[1]) - rigid)
+
+
+def _creep(ctx, state, ev, maxf, smax) -> str:
+    """Why a relaxation that ran out of Newton iterations still creeps, or '': the energy
+    change over its last ``CREEP_WINDOW`` Newton evaluations and the soft modes of the final
+    state (:func:`soft_modes`, also ``counters['soft_modes']``).
+
+    Near the rigidity transition the line tensions are small and the Hessian has modes on a
+    few vertices that are nearly flat: on a 10³-cell tissue at p0 = 3.9 that Newton could
+    not finish, ten eigenvalues between 3e-8 and 3e-7 × h̄, each mode on 3–6 vertices (the
+    relaxed minima of the same tissues have none below 1e-6 × h̄, the lowest at 2e-6 and
+    6e-6). The gradient has 0.5 % of its norm on them, yet Newton's step along them
+    (component / eigenvalue) is ~1e-3 of the mean edge, past the reach of the quadratic
+    model (the energy rises there where it predicts a fall), and the state creeps down by
+    ~1e-12 per iteration."""
+    rows = [h for h in ctx.history if h[0] == "newton"][-CREEP_WINDOW:]
+    if len(rows) < 2:
+        return ""
+    if ev.hessian_upper is None:
+        ev = ctx.evaluate(state, 2, mixed=False)
+    soft = soft_modes(ev.hessian_upper, ctx.fz, 2 if state.mesh.periodic else 3)
+    if soft is not None:
+        ctx.counters["soft_modes"] = soft
+    fall = rows[0][1] - float(ev.energy)
+    text = (f"the energy fell by {fall:.2g} over the last {len(rows)} Newton evaluations "
+            f"(max force {maxf:.2g}, |σ| {smax:.2g})")
+    if soft:
+        text += (f"; the Hessian has {soft} soft mode(s) (eigenvalues below {SOFT_MODE:g} × "
+                 f"its mean diagonal, rigid modes not counted), along which the energy is "
+                 f"nearly flat and its quadratic model holds only over short steps, as near "
+                 f"the rigidity transition: raise max_iter, or take the state as it is")
+    return text
+
+
 def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxResult:
     opts = ctx.opts
     mesh = state.mesh
@@ -284,6 +339,10 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
                        f"{float(lengths[k]):.2g}, mean {float(lengths.mean()):.3g}) and the "
                        f"largest unbalanced force ({maxf:.2g}) is at its end: the state slides "
                        f"onto the perimeter's kink at zero length{hint}")
+        else:
+            creep = _creep(ctx, state, ev, maxf, smax)
+            if creep:
+                message = f"{message}; {creep}"
     if status in (Status.OK, Status.NOT_CONVERGED, Status.UNSTABLE):
         tangle = simple_polygons(mesh)
         if tangle:
