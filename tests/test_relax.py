@@ -308,31 +308,85 @@ def test_local_retreat_shortens_the_step_only_at_the_cells_it_spoils(monkeypatch
     assert r.max_force <= 1e-10 and r.n_negative_modes == 0
 
 
-def test_soft_mode_count_is_the_inertia_of_the_shifted_hessian():
-    """``driver.soft_modes`` (one factorization of H − b·h̄·I) counts the eigenvalues below
-    b × the mean |diagonal| less the rigid modes, as a dense eigendecomposition does, on a
-    relaxed tissue near the rigidity transition (p0 = 3.9, where there are soft modes)."""
-    from polymech import linalg
-    from polymech.relaxation.driver import soft_modes
-
-    m = pm.generate.voronoi(200, seed=1)
-    r = pm.relax(pm.Model.vertex_model(m, 3.9, 1.0), m)
-    assert r.status == "ok", r.message
+def _dense_modes(r, below):
+    """(negative, within ±below, eigenvector matrix, eigenvalues / h̄) of the final state's
+    vertex Hessian, densely."""
     ev = r.model.assembler.evaluate(r.mesh.corner_positions(), order=2, mixed=False)
     H = ev.hessian.toarray()
-    w = np.linalg.eigvalsh(H)
-    h = np.abs(np.diag(H)).mean()
+    w, V = np.linalg.eigh(H)
+    w = w / np.abs(np.diag(H)).mean()
+    return int((w < -below).sum()), int(((w >= -below) & (w < below)).sum()), V, w, ev
+
+
+def test_mode_counts_are_the_inertia_of_the_shifted_hessian():
+    """``driver.mode_counts`` (two factorizations, H ± b·h̄·I) counts the eigenvalues below
+    −b·h̄ and within ±b·h̄ less the two translations, as a dense eigendecomposition does, on
+    a relaxed tissue near the rigidity transition (soft modes) and on a saddle left by a
+    short budget (negative modes)."""
+    from polymech import linalg
+    from polymech.relaxation.driver import mode_counts
+
+    m = pm.generate.voronoi(200, seed=1)
     fz = linalg.Factorizer("dense")
-    counts = []
+    r = pm.relax(pm.Model.vertex_model(m, 3.9, 1.0), m)
+    assert r.status == "ok", r.message
+    softs = []
     for below in (1e-4, 1e-3, 1e-2):
-        # no eigenvalue sits at the threshold (the count is well defined)
-        assert np.abs(w / h - below).min() > 1e-3 * below
-        counts.append(soft_modes(ev.hessian_upper, fz, 2, below=below))
-        assert counts[-1] == int((w < below * h).sum()) - 2
-    assert counts[0] < counts[1] < counts[2]  # there are soft modes, more at a higher bar
+        neg, band, _, w, ev = _dense_modes(r, below)
+        assert np.abs(np.abs(w) - below).min() > 1e-3 * below  # no eigenvalue at the bar
+        assert mode_counts(ev.hessian_upper, fz, below=below) == (neg, band - 2)
+        assert neg == 0
+        softs.append(band - 2)
+    assert softs[0] < softs[1] < softs[2]  # soft modes, more at a higher bar
+    r = pm.relax(pm.Model.vertex_model(pm.generate.voronoi(200, seed=2), 3.9, 1.0),
+                 pm.generate.voronoi(200, seed=2), max_iter=30)
+    neg, band, _, w, ev = _dense_modes(r, 1e-6)
+    assert neg > 0  # a saddle: its negative modes are not soft ones
+    assert mode_counts(ev.hessian_upper, fz) == (neg, band - 2)
 
 
-def test_a_budget_exit_says_how_the_state_creeps_and_counts_its_soft_modes(monkeypatch):
+def test_mode_counts_of_an_open_patch_place_the_rotation_by_its_rayleigh_quotient():
+    """Away from force balance an open patch's rotation is no zero mode of H; the count
+    takes it off the band its Rayleigh quotient falls in: the soft count equals the dense
+    count of the Hessian with the three rigid directions projected out."""
+    from scipy.spatial import cKDTree
+
+    from polymech import linalg
+    from polymech.io.labels import labels_to_mesh
+    from polymech.relaxation.driver import mode_counts
+
+    rng = np.random.default_rng(3)
+    shape = (256, 256)
+    seeds = rng.uniform([0, 0], shape, size=(150, 2))
+    ii, jj = np.mgrid[0:shape[0], 0:shape[1]]
+    _, lab = cKDTree(seeds).query(np.column_stack([ii.ravel() + 0.5, jj.ravel() + 0.5]))
+    m, _ = labels_to_mesh((lab + 1).reshape(shape))
+    m = m.scaled(1 / np.sqrt(m.cell_areas().mean()))
+    r = pm.relax(pm.Model.vertex_model(m, 3.9, 1.0), m, max_iter=5)
+    assert not r.mesh.periodic
+    ev = r.model.assembler.evaluate(r.mesh.corner_positions(), order=2, mixed=False)
+    H = ev.hessian.toarray()
+    h = np.abs(np.diag(H)).mean()
+    x = r.mesh.vertices - r.mesh.vertices.mean(axis=0)
+    T = np.zeros((len(H), 3))
+    T[0::2, 0] = T[1::2, 1] = 1.0
+    T[0::2, 2], T[1::2, 2] = -x[:, 1], x[:, 0]
+    Q = np.linalg.qr(T)[0]
+    P = np.eye(len(H)) - Q @ Q.T
+    wp = np.linalg.eigvalsh(P @ H @ P) / h  # three exact zeros for the rigid directions
+    rot = T[:, 2]
+    q = rot @ H @ rot / (rot @ rot) / h
+    assert 1e-6 < q < 1e-5  # this state's rotation is no zero mode
+    w = np.linalg.eigvalsh(H) / h
+    for b in (1e-5, q / 3):  # the rotation inside the band, then above it
+        assert np.abs(np.abs(w) - b).min() > 1e-3 * b and np.abs(np.abs(wp) - b).min() > 1e-3 * b
+        neg = int((wp < -b).sum())
+        soft = int(((wp >= -b) & (wp < b)).sum()) - 3
+        assert mode_counts(ev.hessian_upper, linalg.Factorizer("dense"), r.mesh.vertices,
+                           below=b) == (neg, soft)
+
+
+def test_a_budget_exit_says_how_the_state_creeps_and_counts_its_modes(monkeypatch):
     """Out of Newton iterations with no edge sliding onto its kink: the message gives the
     energy fall over the last Newton evaluations and the soft modes of the final state
     (``counters['soft_modes']``, the dense count), and keeps the reason first."""
@@ -343,13 +397,17 @@ def test_a_budget_exit_says_how_the_state_creeps_and_counts_its_soft_modes(monke
     r = pm.relax(pm.Model.vertex_model(m, 3.9, 1.0), m, max_iter=60)
     assert r.status == "not_converged"
     assert r.message.startswith("no convergence in 60 Newton iterations; the energy fell by")
-    ev = r.model.assembler.evaluate(r.mesh.corner_positions(), order=2, mixed=False)
-    H = ev.hessian.toarray()
-    w = np.linalg.eigvalsh(H)
-    n_soft = int((w < 1e-3 * np.abs(np.diag(H)).mean()).sum()) - 2
-    assert n_soft > 0
-    assert r.counters["soft_modes"] == n_soft
-    assert f"the Hessian has {n_soft} soft mode(s)" in r.message
+    neg, band, _, _, _ = _dense_modes(r, 1e-3)
+    assert band - 2 > 0 and neg == 0
+    assert (r.counters["negative_modes"], r.counters["soft_modes"]) == (0, band - 2)
+    assert f"the Hessian has {band - 2} soft mode(s)" in r.message
+    assert "negative mode" not in r.message and r.message.endswith("take the state as it is")
     fall = float(r.message.split("the energy fell by ")[1].split(" ")[0])
     newton = [h for h in r.history if h[0] == "newton"]
     assert fall == float(f"{newton[-driver.CREEP_WINDOW][1] - r.energy:.2g}")
+    # a saddle left by a shorter budget: its negative modes are named as such
+    r = pm.relax(pm.Model.vertex_model(pm.generate.voronoi(200, seed=2), 3.9, 1.0),
+                 pm.generate.voronoi(200, seed=2), max_iter=30)
+    neg, _, _, _, _ = _dense_modes(r, 1e-3)
+    assert neg > 0 and f"the Hessian has {neg} negative mode(s)" in r.message
+    assert r.message.endswith("raise max_iter (--max-iter)")

@@ -252,33 +252,56 @@ def _sliding_edge(ctx, state, ev, lengths):
     return k
 
 
-#: Hessian eigenvalues below this × its mean diagonal are soft modes (the diagnosis of a
-#: relaxation that ran out of Newton iterations)
+#: Hessian eigenvalues within ± this × its mean |diagonal| are soft modes, those below its
+#: negative negative modes (the diagnosis of a relaxation that ran out of Newton iterations)
 SOFT_MODE = 1e-6
-#: the Newton iterations over which that diagnosis reports the energy change
+#: the Newton evaluations over which that diagnosis reports the energy change
 CREEP_WINDOW = 50
 
 
-def soft_modes(H, fz, rigid, below=None):
-    """Eigenvalues of the vertex Hessian ``H`` (its sorted upper triangle, CSR) below
-    ``below`` (default ``SOFT_MODE``) × its mean |diagonal|, less the ``rigid`` zero modes
-    (two translations; an open patch's rotation too): the inertia of one factorization of
-    H − below·h̄·I by the factorizer ``fz``. None where the backend reports no inertia or
-    cannot factorize."""
-    below = SOFT_MODE if below is None else below
+def _below(H, fz, shift):
+    """Eigenvalues of ``H`` (sorted upper triangle, CSR) below ``shift``: the negative inertia
+    of one factorization of H − shift·I, or None (no inertia, or not factorizable)."""
     try:
-        F = fz.factorize(H, shift=-below * linalg.diag_scale(H), upper=True)
+        F = fz.factorize(H, shift=-shift, upper=True)
     except np.linalg.LinAlgError:
         return None
-    if F.inertia is None:
+    return None if F.inertia is None else int(F.inertia[1])
+
+
+def mode_counts(H, fz, vertices=None, below=None):
+    """(negative, soft) eigenvalue counts of the vertex Hessian ``H`` (its sorted upper
+    triangle, CSR): below −b·h̄, and within [−b·h̄, b·h̄) less the rigid modes there, for
+    b = ``below`` (default ``SOFT_MODE``) and h̄ the mean |diagonal|; two factorizations by
+    ``fz`` (their inertia), or None where the backend reports none.
+
+    The two translations are exact zero modes at any state. An open patch (``vertices``
+    (V, 2) given) has the rotation too, but away from force balance the straight rotation
+    is no zero mode of H: its Rayleigh quotient (≈ g·x / |Jx|²) says where it lies, and it is
+    taken off the band (or off the negative modes) it falls in."""
+    b = SOFT_MODE if below is None else below
+    h = linalg.diag_scale(H)
+    lo, hi = _below(H, fz, -b * h), _below(H, fz, b * h)
+    if lo is None or hi is None:
         return None
-    return max(0, int(F.inertia[1]) - rigid)
+    band = hi - lo - 2  # the translations
+    if vertices is not None:
+        x = np.asarray(vertices, dtype=float)
+        x = x - x.mean(axis=0)
+        rot = np.column_stack([-x[:, 1], x[:, 0]]).ravel()
+        q = float(rot @ linalg.sym_matvec(H, rot)) / max(float(rot @ rot), 1e-300)
+        if q < -b * h:
+            lo -= 1
+        elif q < b * h:
+            band -= 1
+    return max(lo, 0), max(band, 0)
 
 
 def _creep(ctx, state, ev, maxf, smax) -> str:
-    """Why a relaxation that ran out of Newton iterations still creeps, or '': the energy
-    change over its last ``CREEP_WINDOW`` Newton evaluations and the soft modes of the final
-    state (:func:`soft_modes`, also ``counters['soft_modes']``).
+    """Why a relaxation that ran out of Newton iterations did not finish, or '': the energy
+    change over its last ``CREEP_WINDOW`` Newton evaluations, and the negative and soft modes
+    of the final state (:func:`mode_counts`; ``counters['negative_modes']``,
+    ``counters['soft_modes']``).
 
     Near the rigidity transition the line tensions are small and the Hessian has modes on a
     few vertices that are nearly flat: on a 10³-cell tissue at p0 = 3.9 that Newton could
@@ -293,17 +316,26 @@ def _creep(ctx, state, ev, maxf, smax) -> str:
         return ""
     if ev.hessian_upper is None:
         ev = ctx.evaluate(state, 2, mixed=False)
-    soft = soft_modes(ev.hessian_upper, ctx.fz, 2 if state.mesh.periodic else 3)
-    if soft is not None:
-        ctx.counters["soft_modes"] = soft
+    counts = mode_counts(ev.hessian_upper, ctx.fz,
+                         None if state.mesh.periodic else state.mesh.vertices)
     fall = rows[0][1] - float(ev.energy)
+    stress = f", max |stress| {smax:.2g}" if state.relax_box else ""
     text = (f"the energy fell by {fall:.2g} over the last {len(rows)} Newton evaluations "
-            f"(max force {maxf:.2g}, |σ| {smax:.2g})")
+            f"(max force {maxf:.2g}{stress})")
+    if counts is None:
+        return text
+    neg, soft = counts
+    ctx.counters["negative_modes"], ctx.counters["soft_modes"] = neg, soft
+    if neg:
+        text += (f"; the Hessian has {neg} negative mode(s) (eigenvalues below "
+                 f"-{SOFT_MODE:g} × its mean diagonal), so the state is no minimum yet")
     if soft:
-        text += (f"; the Hessian has {soft} soft mode(s) (eigenvalues below {SOFT_MODE:g} × "
-                 f"its mean diagonal, rigid modes not counted), along which the energy is "
-                 f"nearly flat and its quadratic model holds only over short steps, as near "
-                 f"the rigidity transition: raise max_iter, or take the state as it is")
+        text += (f"; {'and' if neg else 'the Hessian has'} {soft} soft mode(s) (eigenvalues "
+                 f"within ±{SOFT_MODE:g} × its mean diagonal, rigid modes not counted), along "
+                 f"which the energy is nearly flat and its quadratic model holds only over "
+                 f"short steps, as near or above the rigidity transition")
+    if neg or soft:
+        text += ": raise max_iter (--max-iter)" + ("" if neg else ", or take the state as it is")
     return text
 
 
