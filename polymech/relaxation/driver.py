@@ -252,8 +252,8 @@ def _sliding_edge(ctx, state, ev, lengths):
     return k
 
 
-#: Hessian eigenvalues within ± this × its mean |diagonal| are soft modes, those below its
-#: negative negative modes (the diagnosis of a relaxation that ran out of Newton iterations)
+#: Hessian eigenvalues within ± this × its mean |diagonal| are soft modes, those below −this ×
+#: it negative modes (the diagnosis of a relaxation that ran out of Newton iterations)
 SOFT_MODE = 1e-6
 #: the Newton evaluations over which that diagnosis reports the energy change
 CREEP_WINDOW = 50
