@@ -259,42 +259,35 @@ SOFT_MODE = 1e-6
 CREEP_WINDOW = 50
 
 
-def _below(H, fz, shift):
-    """Eigenvalues of ``H`` (sorted upper triangle, CSR) below ``shift``: the negative inertia
-    of one factorization of H − shift·I, or None (no inertia, or not factorizable)."""
-    try:
-        F = fz.factorize(H, shift=-shift, upper=True)
-    except np.linalg.LinAlgError:
-        return None
-    return None if F.inertia is None else int(F.inertia[1])
-
-
 def mode_counts(H, fz, vertices=None, below=None):
     """(negative, soft) eigenvalue counts of the vertex Hessian ``H`` (its sorted upper
     triangle, CSR): below −b·h̄, and within [−b·h̄, b·h̄) less the rigid modes there, for
-    b = ``below`` (default ``SOFT_MODE``) and h̄ the mean |diagonal|; two factorizations by
-    ``fz`` (their inertia), or None where the backend reports none.
+    b = ``below`` (default ``SOFT_MODE``) and h̄ the mean |diagonal| — the inertia of H ∓ b·h̄·I
+    by the factorizer ``fz`` (:func:`polymech.linalg.count_modes`) — or None where they
+    cannot be counted.
 
     The two translations are exact zero modes at any state. An open patch (``vertices``
     (V, 2) given) has the rotation too, but away from force balance the straight rotation
     is no zero mode of H: its Rayleigh quotient (≈ g·x / |Jx|²) says where it lies, and it is
     taken off the band (or off the negative modes) it falls in."""
-    b = SOFT_MODE if below is None else below
-    h = linalg.diag_scale(H)
-    lo, hi = _below(H, fz, -b * h), _below(H, fz, b * h)
-    if lo is None or hi is None:
+    H = linalg.SymmetricUpper(H)
+    try:
+        mc = linalg.count_modes(H, zero_tol=SOFT_MODE if below is None else below, backend=fz)
+    except np.linalg.LinAlgError:
         return None
-    band = hi - lo - 2  # the translations
+    if mc.n_negative is None or mc.n_zero is None:
+        return None
+    neg, band = mc.n_negative, mc.n_zero - 2  # the translations
     if vertices is not None:
         x = np.asarray(vertices, dtype=float)
         x = x - x.mean(axis=0)
         rot = np.column_stack([-x[:, 1], x[:, 0]]).ravel()
-        q = float(rot @ linalg.sym_matvec(H, rot)) / max(float(rot @ rot), 1e-300)
-        if q < -b * h:
-            lo -= 1
-        elif q < b * h:
+        q = float(rot @ (H @ rot)) / max(float(rot @ rot), 1e-300)
+        if q < -mc.tau:
+            neg -= 1
+        elif q < mc.tau:
             band -= 1
-    return max(lo, 0), max(band, 0)
+    return max(neg, 0), max(band, 0)
 
 
 def _creep(ctx, state, ev, maxf, smax) -> str:
