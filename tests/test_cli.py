@@ -125,3 +125,34 @@ def test_fixed_box_reports_stress(tmp_path, capsys):
     # unit-area hexagons at p0 = 3 are under tension: sigma is reported, not zeroed
     assert out["stress"][0] > 1e-3 and abs(out["stress"][0] - out["stress"][1]) < 1e-12
     assert out["area"] == pytest.approx(16.0)
+
+
+def test_a_mesh_far_from_unit_area_is_noted_and_unit_area_rescales_it(tmp_path, capsys, caplog):
+    """A mesh in other units (tyssue's sheets: mean cell area 0.02 or 26) read with --p0/--r
+    (A0 = 1): a warning on stderr and a note in the message name the factor and --unit-area;
+    with --unit-area neither, and the moduli are those of the unit-area mesh."""
+    import polymech as pm
+
+    unit = pm.generate.hexagonal(4, 4)
+    pm.io.write_mesh(unit.scaled(5.0), tmp_path / "big.vtu")  # mean cell area 25
+    pm.io.write_mesh(unit, tmp_path / "unit.vtu")
+    args = ["--p0", "3.5", "--r", "1", "--no-relax", "--json"]
+    assert main(["moduli", str(tmp_path / "big.vtu"), *args]) in (0, 3)
+    out = json.loads(capsys.readouterr().out)
+    assert "mean cell area 25 is 25 x the model's A0 (1)" in out["message"]
+    assert "shrink toward A0" in out["message"] and "--unit-area" in out["message"]
+    warned = [r for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warned) == 1 and "--unit-area" in warned[0].getMessage()
+    caplog.clear()
+    assert main(["moduli", str(tmp_path / "big.vtu"), "--unit-area", *args]) == 0
+    scaled = json.loads(capsys.readouterr().out)
+    assert "A0" not in scaled["message"] and not caplog.records
+    assert main(["moduli", str(tmp_path / "unit.vtu"), *args]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert ref["message"] == "" and not caplog.records
+    assert scaled["relaxed"]["G"] == pytest.approx(ref["relaxed"]["G"], rel=1e-10)
+    # a small mesh (swelling) is noted the other way
+    pm.io.write_mesh(unit.scaled(0.1), tmp_path / "small.vtu")
+    main(["moduli", str(tmp_path / "small.vtu"), *args])
+    assert "0.01 x the model's A0 (1): its cells swell" in json.loads(capsys.readouterr().out)[
+        "message"]

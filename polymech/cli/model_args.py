@@ -88,7 +88,8 @@ def build_model(args, mesh):
     tension = args.tension if args.tension else None
     extra = user_terms(args, mesh)
     if not extra:
-        return Model.vertex_model(mesh, args.p0, args.r, tension=tension)
+        return _scale_note(args, mesh, Model.vertex_model(mesh, args.p0, args.r,
+                                                          tension=tension))
     from ..energy import LineTension
 
     cd = mesh.cell_data
@@ -99,4 +100,46 @@ def build_model(args, mesh):
         terms = [LineTension(tension)] if tension is not None else []
         meta = {"tension": tension} if tension is not None else {}
     meta["user_terms"] = ",".join(t.name for t in extra)
-    return Model(mesh, terms + extra, meta)
+    return _scale_note(args, mesh, Model(mesh, terms + extra, meta))
+
+
+#: a mesh whose mean cell area is further than this factor from the model's mean A0 gets a
+#: note (and a warning on stderr): its cells shrink or swell that much in the relaxation
+AREA_SCALE_NOTE = 4.0
+
+
+def _scale_note(args, mesh, model):
+    """``model``, after noting (``args.input_notes``, and a warning in the log) a mesh whose
+    mean cell area is far from the model's mean A0 where the mesh was not rescaled: a tyssue
+    sheet or a mesh in pixels or µm read with ``--p0``/``--r`` (A0 = 1) relaxes toward cells
+    of area ~1, most likely not what was meant (tyssue's ``sheet6x5`` has mean area 0.02, its
+    ``15_cells_patch`` 26: that patch then shrinks until a boundary edge vanishes)."""
+    import logging
+
+    import numpy as np
+
+    from ..energy import AreaElasticity
+
+    from .inputs import is_image
+
+    mesh_arg = getattr(args, "mesh", None)
+    if getattr(args, "unit_area", False) or (mesh_arg is not None and is_image(mesh_arg)):
+        return model  # rescaled: images always are (to --a0 when given)
+    a0 = [np.asarray(t.A0, dtype=float) for t in model.terms if isinstance(t, AreaElasticity)]
+    if not a0 or mesh.n_cells == 0:
+        return model
+    mean_a0 = float(np.mean(a0[0]))
+    mean_a = float(np.mean(np.abs(mesh.cell_areas())))
+    if not (mean_a0 > 0 and mean_a > 0):
+        return model
+    ratio = mean_a / mean_a0
+    if 1.0 / AREA_SCALE_NOTE <= ratio <= AREA_SCALE_NOTE:
+        return model
+    note = (f"the mesh's mean cell area {mean_a:.4g} is {ratio:.3g} x the model's A0 "
+            f"({mean_a0:.4g}): its cells {'shrink' if ratio > 1 else 'swell'} toward A0 in "
+            f"the relaxation; --unit-area rescales the mesh to unit mean cell area first")
+    logging.getLogger("polymech.cli").warning(note)
+    if not hasattr(args, "input_notes"):
+        args.input_notes = []
+    args.input_notes.append(note)
+    return model
