@@ -475,17 +475,17 @@ class Assembler:
                 Y = gather(corners, s.pos[lo:hi])
                 nb = hi - lo
                 loc = self._local(s, Y, s.ids[lo:hi], 2)
-                h = loc.assemble()  # packed (P, nb)
-                lay = packed_layout(m)
-                vals[glo:ghi] = h[lay.off].T.ravel()
+                vals[glo:ghi] = loc.diagonal().T.ravel()  # from the factors: no packed blocks
                 dbl = self._chunk_doubles(s, lo, hi)
                 if len(dbl):  # a vertex visited twice: its (I, J) entries are diagonal too
+                    lay = packed_layout(m)
+                    h = loc.assemble()  # packed (P, nb)
                     q, e = np.divmod(dbl, nb)
                     dof = 2 * s.verts[lo:hi][e, lay.iu[q] // 2] + lay.iu[q] % 2
                     diag += np.bincount(dof, 2.0 * h.ravel()[dbl], minlength=self.n_dof)
                 if mixed:
-                    dX = strain_displacements(centred(Y)).reshape(nb, 2 * m, 3)
-                    d2E += np.einsum("nia,ijn,njb->ab", dX, loc.full(), dX, optimize=True)
+                    V = _strain_columns(Y)
+                    d2E += np.einsum("Ikn,Iln->kl", V, loc.matvec(V))
             diag += np.bincount(gdofs, vals, minlength=self.n_dof)
         return diag, d2E
 
@@ -538,13 +538,12 @@ class Assembler:
                     loc.assemble(out=buf[off:off + (hi - lo) * packed_layout(m).P])
                 if mixed:
                     X = Y if reference is None else gather(reference, s.pos[lo:hi])
-                    nb = hi - lo
-                    dX = strain_displacements(centred(X)).reshape(nb, 2 * m, 3)
-                    dE += loc.gradient.reshape(-1) @ dX.reshape(-1, 3)
-                    if order >= 2:
-                        xl = np.matmul(np.ascontiguousarray(np.moveaxis(loc.full(), -1, 0)), dX)
-                        d2E += dX.reshape(-1, 3).T @ xl.reshape(-1, 3)
-                        xvals[:, glo:ghi] = xl.reshape(-1, 3).T
+                    V = _strain_columns(X)  # (2m, 3, nb)
+                    dE += np.einsum("nI,Ikn->k", loc.gradient.reshape(hi - lo, -1), V)
+                    if order >= 2:  # h G X per element, from the factors (Local.matvec)
+                        xl = loc.matvec(V)
+                        d2E += np.einsum("Ikn,Iln->kl", V, xl)
+                        xvals[:, glo:ghi] = xl.transpose(1, 2, 0).reshape(3, -1)
             # one scatter per group, not one full-length bincount per chunk
             grad += np.bincount(gdofs, gvals, minlength=n)
             if xvals is not None:
@@ -570,6 +569,14 @@ class Assembler:
             d2E = 0.5 * (d2E + d2E.T)
         return Evaluation(energy, grad.reshape(-1, 2), upper, xi, dE, d2E,
                           self._full_pattern if order >= 2 else None, cell_areas=cell_areas)
+
+
+def _strain_columns(X) -> np.ndarray:
+    """∂y/∂e_m = G_m X̃ of the corners X (n, m, 2) of a block, X̃ centred per element, as
+    element-last columns (2m, 3, n) (the layout of :meth:`Local.matvec`)."""
+    n, m = X.shape[0], X.shape[1]
+    G = strain_displacements(centred(X))  # (n, m, 2, 3)
+    return np.ascontiguousarray(G.reshape(n, 2 * m, 3).transpose(1, 2, 0))
 
 
 def fixed_dofs(mesh) -> np.ndarray:

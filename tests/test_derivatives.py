@@ -176,3 +176,32 @@ def test_large_coordinates_do_not_lose_digits(disordered):
     assert _rel(b.hessian.toarray(), a.hessian.toarray()) < 1e-8
     assert _rel(b.xi, a.xi) < 1e-8
     assert _rel(b.d2E_de2, a.d2E_de2) < 1e-8
+
+
+@pytest.mark.parametrize("m", [2, 3, 6, 9])
+def test_local_products_from_the_factors_equal_the_dense_blocks(m):
+    """Local.matvec (h V per element: Ξ's and ∂²E/∂e²'s columns) and Local.diagonal (FIRE's
+    masses) are computed from the terms' factors, never from the packed blocks: rank-one
+    factors of both signs, side factors, the band template ∂²A, a general template and dense
+    blocks, against the unpacked blocks of Local.full()."""
+    from polymech.energy.base import Local
+    from polymech.geometry import area_hessian
+
+    rng = np.random.default_rng(m)
+    n, M = 11, 2 * m
+    loc = Local(n, m, 2)
+    loc.add_rank1(rng.normal(size=n), rng.normal(size=(n, m, 2)))
+    loc.add_rank1(np.abs(rng.normal(size=n)), rng.normal(size=(n, m, 2)))
+    loc.add_sides(rng.normal(size=(n, m)), rng.normal(size=(n, m, 2)))
+    if m >= 3:
+        loc.add_template(rng.normal(size=n), area_hessian(m))
+    J = rng.normal(size=(M, M))
+    loc.add_template(rng.normal(size=n), J + J.T)
+    h = rng.normal(size=(n, M, M))
+    loc.add_dense((h + h.transpose(0, 2, 1)).reshape(n, m, 2, m, 2))
+    V = rng.normal(size=(M, 3, n))
+    F = loc.full()  # (2m, 2m, n)
+    ref = np.einsum("IJn,Jkn->Ikn", F, V)
+    np.testing.assert_allclose(loc.matvec(V), ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+    np.testing.assert_allclose(loc.diagonal(), np.einsum("IIn->In", F), rtol=0,
+                               atol=1e-13 * np.abs(F).max())

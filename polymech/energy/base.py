@@ -152,6 +152,55 @@ class Local:
         self._packed = h
         return h
 
+    def matvec(self, V) -> np.ndarray:
+        """Each element's summed local Hessian times its columns ``V``, element-last:
+        ``V`` (2m, k, n) → (2m, k, n), out[:, :, c] = h_c V[:, :, c].
+
+        From the factors as the terms gave them, not from the dense blocks: a rank-one factor
+        as s a (aᵀ V), the band as its diagonal blocks D and neighbour blocks U, Uᵀ, templates
+        and dense blocks as products; O(m k) per element and factor against O(m² k) for
+        ``full() @ V`` (and no (n, 2m, 2m) copy): the strain columns of Ξ and ∂²E/∂e²."""
+        n, m = self.n, self.m
+        M = 2 * m
+        V = np.asarray(V, dtype=float)
+        k = V.shape[1]
+        out = np.zeros((M, k, n))
+        for v, c in zip(self._vecs, self._coefs):
+            v = np.ascontiguousarray(v)  # (transposed views: strided products cost 2.5 ×)
+            w = np.einsum("jn,jkn->kn", v, V)
+            w *= c
+            out += v[:, None, :] * w[None]
+        if self._D is not None:
+            Vb = V.reshape(m, 2, k, n)
+            ob = out.reshape(m, 2, k, n)
+            ob += np.einsum("iabn,ibkn->iakn", self._D, Vb)
+            # block (i, i+1) = U[i] and its transpose (i+1, i), cyclic
+            ob += np.einsum("iabn,ibkn->iakn", self._U, np.roll(Vb, -1, axis=0))
+            ob += np.roll(np.einsum("iban,ibkn->iakn", self._U, Vb), 1, axis=0)
+        for coef, J in self._templates:
+            out += np.einsum("IJ,Jkn->Ikn", J, V) * coef
+        if self._dense is not None:
+            out += np.einsum("nIJ,Jkn->Ikn", self._dense.reshape(n, M, M), V)
+        return out
+
+    def diagonal(self) -> np.ndarray:
+        """The diagonal of each element's summed local Hessian, element-last (2m, n), from the
+        factors (no packed blocks)."""
+        n, m = self.n, self.m
+        M = 2 * m
+        d = np.zeros((M, n))
+        for v, c in zip(self._vecs, self._coefs):
+            d += v * v * c
+        if self._D is not None:
+            db = d.reshape(m, 2, n)
+            db[:, 0] += self._D[:, 0, 0]
+            db[:, 1] += self._D[:, 1, 1]
+        for coef, J in self._templates:
+            d += np.diag(J)[:, None] * coef
+        if self._dense is not None:
+            d += np.einsum("nII->In", self._dense.reshape(n, M, M))
+        return d
+
     def full(self) -> np.ndarray:
         """The summed local Hessians unpacked, element-last (2m, 2m, n)."""
         m = self.m
