@@ -434,6 +434,97 @@ def _t1_loop(mesh, edges, lengths):
     return new, records
 
 
+def twofold_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
+    """Two-fold vertices at an edge shorter than ``threshold``, which no T1 can take, that
+    can be dissolved (:func:`dissolve_twofold`), shortest edge first (vertex ids).
+
+    A two-fold vertex has two edges: inside the tissue a point on the boundary of two cells (a
+    segmentation's chain point, ``--edge-points``), on an open patch's boundary a corner of
+    one cell. It is no junction: the vertex model's tensions slide it along its cells'
+    boundary, onto a neighbour (an edge that vanishes, where the perimeter is not
+    differentiable). Dissolvable: its corners are in distinct cells, each keeping at least
+    three corners, and no neighbour of it is dissolved in the same batch."""
+    L = mesh.edge_lengths()
+    short = np.flatnonzero(L < threshold)
+    if len(short) == 0:
+        return short
+    topo = mesh.topology
+    e = topo.edges
+    ends = e.verts[short]
+    ndeg = np.bincount(e.verts.ravel(), minlength=mesh.n_vertices)
+    hit = (ndeg[ends] == 2).any(axis=1)
+    if not hit.any():
+        return np.zeros(0, dtype=int)
+    short = short[hit][np.argsort(L[short[hit]])]
+    off, corner = topo.vertex_corners
+    cell = topo.cell_of_corner
+    sides = topo.sides.copy()
+    taken = np.zeros(mesh.n_vertices, dtype=bool)
+    out = []
+    for k in short:  # the few short edges at a two-fold vertex
+        for v in e.verts[k]:
+            if ndeg[v] != 2 or taken[v]:
+                continue
+            cs = cell[corner[off[v]:off[v + 1]]]
+            if len(np.unique(cs)) != len(cs) or (sides[cs] <= 3).any():
+                continue
+            at = np.flatnonzero((e.verts == v).any(axis=1))
+            nb = e.verts[at][e.verts[at] != v]
+            if taken[nb].any():
+                continue
+            out.append(int(v))
+            taken[v] = True
+            taken[nb] = True
+            sides[cs] -= 1
+            break
+    return np.array(out, dtype=int)
+
+
+def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
+    """Remove two-fold vertices (:func:`twofold_candidates`): each of their cells loses that
+    corner, their two edges become one (between the same cells), the other corners keep their
+    positions and periodic images. Cells keep their ids; vertices after a removed one shift
+    down.
+
+    Returns
+    -------
+    mesh : PolygonMesh
+    records : list of dict
+        Per vertex: vertex (old id), cells (its one or two cells, −1 for the outside),
+        position, length (its shorter edge).
+    """
+    vertices = np.asarray(vertices, dtype=np.int64)
+    if not len(vertices):
+        return mesh, []
+    topo = mesh.topology
+    V = mesh.n_vertices
+    drop = np.zeros(V, dtype=bool)
+    drop[vertices] = True
+    keep_corner = ~drop[mesh.indices]
+    cell = topo.cell_of_corner
+    sides = np.bincount(cell[keep_corner], minlength=mesh.n_cells)
+    if (sides < 3).any():
+        c = int(np.flatnonzero(sides < 3)[0])
+        raise MeshError(f"dissolving two-fold vertices would leave cell {c} with "
+                        f"{int(sides[c])} corners")
+    L = mesh.edge_lengths()
+    e = topo.edges
+    off, corner = topo.vertex_corners
+    records = []
+    for v in vertices.tolist():
+        cs = [int(c) for c in cell[corner[off[v]:off[v + 1]]]]
+        at = (e.verts == v).any(axis=1)
+        records.append({"vertex": v, "cells": tuple(cs + [-1] * (2 - len(cs))),
+                        "position": tuple(float(x) for x in mesh.vertices[v]),
+                        "length": float(L[at].min())})
+    offsets = np.concatenate([[0], np.cumsum(sides)])
+    vmap = np.cumsum(~drop) - 1
+    new = PolygonMesh(mesh.vertices[~drop], offsets, vmap[mesh.indices[keep_corner]],
+                      mesh.images[keep_corner] if mesh.periodic else None, mesh.box,
+                      dict(mesh.cell_data))
+    return new, records
+
+
 def t2_candidates(mesh: PolygonMesh, area_threshold, edge_threshold=0.0,
                   edge_area=None) -> np.ndarray:
     """Triangles to remove by T2, smallest first (cell ids): area below ``area_threshold``, or

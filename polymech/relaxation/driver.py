@@ -332,6 +332,13 @@ def _creep(ctx, state, ev, maxf, smax) -> str:
     return text
 
 
+def _twofold_end(mesh, k) -> bool:
+    """Does edge ``k`` have a two-fold end (a vertex with two edges)?"""
+    e = mesh.topology.edges
+    ndeg = np.bincount(e.verts.ravel(), minlength=mesh.n_vertices)
+    return bool((ndeg[e.verts[k]] == 2).any())
+
+
 def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxResult:
     opts = ctx.opts
     mesh = state.mesh
@@ -352,6 +359,9 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
     if status in (Status.NOT_CONVERGED, Status.OK) and min_edge < VANISHED * ctx.L_ref:
         k = int(np.argmin(lengths))
         a, b = (int(x) for x in mesh.topology.edges.verts[k])
+        if opts.t1 and _twofold_end(mesh, k):
+            hint = ("; its two-fold end cannot be dissolved (a cell there would keep fewer "
+                    "than three corners)")
         status = Status.SINGULAR
         message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
                    f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
@@ -386,6 +396,11 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         notes.append(f"left an unstable start (its Hessian had {ctx.n_neg_start} negative "
                      f"mode(s): a saddle region) along its negative modes; energy "
                      f"{ctx.history[0][1]:.6g} -> {ev.energy:.6g}, final state stable")
+    if ctx.tlog.twofold:
+        tw = ctx.tlog.twofold
+        notes.append(f"{len(tw)} two-fold vertex(es) dissolved where an edge at one fell below "
+                     f"the T1 threshold (between cells "
+                     f"{', '.join(str(r['cells']) for r in tw[:5])}{', ...' if len(tw) > 5 else ''})")
     if ctx.tlog.n_t2:
         cells = [r["cell"] for r in ctx.tlog.t2]
         notes.append(f"{len(cells)} collapsing triangle(s) removed by T2 (cells "
@@ -400,6 +415,8 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
     counters = dict(ctx.counters, factorizations=ctx.fz.n_factorizations,
                     analyses=ctx.fz.n_analyses, fire_steps=ctx.n_fire,
                     newton_iterations=ctx.n_newton)
+    if ctx.tlog.twofold:
+        counters["twofold_dissolved"] = len(ctx.tlog.twofold)
     return RelaxResult(
         mesh=mesh, model=state.model, energy=float(ev.energy), max_force=maxf,
         stress=None if stress is None else np.asarray(stress, dtype=float), status=status,

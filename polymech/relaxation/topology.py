@@ -1,5 +1,6 @@
-"""Topology changes during a relaxation: T2 removal of collapsing triangles, then T1 swaps of
-short edges, batched (every candidate of one check at once) and rebound to the model.
+"""Topology changes during a relaxation: T2 removal of collapsing triangles, then the
+dissolving of two-fold vertices at short edges (which no T1 can take), then T1 swaps of short
+edges, batched (every candidate of one check at once) and rebound to the model.
 
 A quadruple of cells swapped back and forth gets a longer new edge each time (× 2, the
 hysteresis), so that a swap cannot ping-pong forever.
@@ -28,6 +29,7 @@ class TopologyLog:
     def __init__(self):
         self.t1 = []
         self.t2 = []
+        self.twofold = []
         self.swap_count = {}
 
     @property
@@ -156,7 +158,8 @@ def pending(state, opts, urgent=False) -> bool:
             thr *= URGENT
             if mesh.edge_lengths().min() >= thr:
                 return False
-        return len(changes.t1_candidates(mesh, thr)) > 0
+        return (len(changes.t1_candidates(mesh, thr)) > 0
+                or len(changes.twofold_candidates(mesh, thr)) > 0)
     return False
 
 
@@ -189,6 +192,19 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
                 changed = True
                 log.info("%d T2 transition(s) (total %d)", len(recs), tlog.n_t2)
     if opts.t1:
+        # a two-fold vertex (a segmentation's chain point, a corner of one boundary cell) that
+        # slid onto a neighbour: dissolved, its two edges one (no T1 takes such an edge)
+        two = changes.twofold_candidates(mesh, widen * t1_threshold(mesh, opts))
+        if len(two):
+            new_mesh, recs = changes.dissolve_twofold(mesh, two)
+            for r in recs:
+                r["cells"] = tuple(int(cell_ids[c]) if c >= 0 else -1 for c in r["cells"])
+            tlog.twofold.extend(recs)
+            model = model.rebind(new_mesh)
+            mesh = new_mesh
+            changed = True
+            log.info("%d two-fold vertex(es) dissolved (total %d)", len(recs),
+                     len(tlog.twofold))
         thr = t1_threshold(mesh, opts)
         cand = changes.t1_candidates(mesh, widen * thr)
         if len(forced) and not changed:  # (a T2 renumbered the edges: forced ids are stale)
