@@ -157,3 +157,21 @@ def test_a_watershed_segmentation_relaxes_where_its_chain_points_slide(seed):
     assert len(twofold_candidates(rr.mesh, thr)) == 0
     res = pm.schur_moduli(rr.model, rr.mesh, reuse=rr.linear)
     assert res.ok and 0.03 < res.relaxed.G < 0.1
+
+
+def test_a_dissolving_that_would_cross_another_side_is_not_made():
+    """A jagged cell: the straight side replacing the kink at vertex 1 would cross another of
+    its sides, so that vertex is kept out of a batch (the cell stays a simple polygon)."""
+    from polymech.mesh.changes import _simple_after_dissolving
+    from polymech.mesh.validate import self_intersections
+
+    verts = np.array([[0.0, 0.0], [0.05, -1.0], [2.0, 0.2], [1.0, 0.05], [1.0, 1.0], [0.0, 1.0]])
+    mesh = PolygonMesh(verts, np.array([0, 6]), np.arange(6))
+    assert mesh.cell_areas()[0] > 0 and self_intersections(mesh, mesh.corner_positions()) == []
+    crossed, _ = dissolve_twofold(mesh, [1])  # made anyway: side (0, 0)-(2, 0.2) crosses x = 1
+    assert self_intersections(crossed, crossed.corner_positions()) != []
+    assert _simple_after_dissolving(mesh, [1]).tolist() == []
+    assert _simple_after_dissolving(mesh, [4]).tolist() == [4]
+    for v in twofold_candidates(mesh, np.inf).tolist():
+        new, _ = dissolve_twofold(mesh, [v])
+        assert self_intersections(new, new.corner_positions()) == []

@@ -477,7 +477,7 @@ def twofold_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
             taken[nb] = True
             sides[cs] -= 1
             break
-    return np.array(out, dtype=int)
+    return _simple_after_dissolving(mesh, out).astype(int)
 
 
 def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
@@ -523,6 +523,37 @@ def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
                       mesh.images[keep_corner] if mesh.periodic else None, mesh.box,
                       dict(mesh.cell_data))
     return new, records
+
+
+def _simple_after_dissolving(mesh, vertices) -> np.ndarray:
+    """The subset of two-fold ``vertices`` whose removal leaves every cell at them a simple
+    polygon (the straight edge that replaces a kink must not cross another side of a jagged
+    cell): the cells' corner lists without those corners, checked for crossing sides."""
+    from .validate import side_crossings
+
+    vertices = np.asarray(vertices, dtype=np.int64)
+    if not len(vertices):
+        return vertices
+    topo = mesh.topology
+    off, corner = topo.vertex_corners
+    cell = topo.cell_of_corner
+    Y = mesh.corner_positions()
+    drop = np.zeros(mesh.n_vertices, dtype=bool)
+    drop[vertices] = True
+    cells = np.unique(np.concatenate([cell[corner[off[v]:off[v + 1]]] for v in vertices]))
+    pos = np.concatenate([np.arange(mesh.offsets[c], mesh.offsets[c + 1]) for c in cells])
+    owner = np.repeat(np.arange(len(cells)), np.diff(mesh.offsets)[cells])
+    keep = ~drop[mesh.indices[pos]]
+    pos, owner = pos[keep], owner[keep]
+    sub_off = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=len(cells)))])
+    sub = PolygonMesh(Y[pos], sub_off, np.arange(len(pos)))
+    bad = set()
+    for b, cross, _, _ in side_crossings(sub, sub.vertices):
+        bad.update(cells[b.cells[cross.any(axis=1)]].tolist())
+    if not bad:
+        return vertices
+    ok = [v for v in vertices.tolist() if not set(cell[corner[off[v]:off[v + 1]]]) & bad]
+    return np.array(ok, dtype=np.int64)
 
 
 def t2_candidates(mesh: PolygonMesh, area_threshold, edge_threshold=0.0,

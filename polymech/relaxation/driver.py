@@ -360,8 +360,8 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         k = int(np.argmin(lengths))
         a, b = (int(x) for x in mesh.topology.edges.verts[k])
         if opts.t1 and _twofold_end(mesh, k):
-            hint = ("; its two-fold end cannot be dissolved (a cell there would keep fewer "
-                    "than three corners)")
+            hint = ("; its two-fold end could not be dissolved (a cell there would keep "
+                    "fewer than three corners, or the side replacing it would cross another)")
         status = Status.SINGULAR
         message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
                    f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
