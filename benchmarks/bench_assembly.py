@@ -12,6 +12,14 @@
 
 Medians of ``--repeat`` evaluations at the generated state (the pattern is built before
 timing). "H" is the upper triangle as assembled, what Newton and PARDISO take.
+
+A second table times what a periodic Newton step and the moduli add to H: the strain columns
+(Ξ and ∂²E/∂e², ``mixed=True``), and the Hessian diagonal (FIRE's masses); side by side, the
+products h G X of every element from the terms' factors (``Local.matvec``) against the
+unpacked dense blocks (``Local.full()`` and a batched matmul: what ``evaluate`` does, its
+packed blocks made for H anyway), and the diagonal of the local Hessians from the factors
+(``Local.diagonal``: what ``Assembler.diagonal`` does) against the packed blocks' diagonal
+rows (as it did before), both with the local terms' evaluation.
 """
 
 import argparse
@@ -54,6 +62,52 @@ def _time(mesh, repeat):
     return eg, h
 
 
+def _mixed(mesh, repeat):
+    """(H ms, H + mixed ms, diagonal ms, h G X from the factors ms, from dense blocks ms)."""
+    import polymech as pm
+    from polymech.assembly import _strain_columns
+    from polymech.geometry import gather
+
+    asm = pm.Model.vertex_model(mesh, 3.5, 1.0).assembler
+    Y = mesh.corner_positions()
+    asm.evaluate(Y, order=2, mixed=True)
+    h = _median(lambda: asm.evaluate(Y, order=2, mixed=False), repeat)
+    hm = _median(lambda: asm.evaluate(Y, order=2, mixed=True), repeat)
+    dg = _median(lambda: asm.diagonal(Y, mixed=False), repeat)
+    blocks = []
+    for s in asm.sets:
+        for lo, hi in s.chunks():
+            Yb = gather(Y, s.pos[lo:hi])
+            loc = asm._local(s, Yb, s.ids[lo:hi], 2)
+            loc.assemble()
+            blocks.append((loc, _strain_columns(Yb)))
+
+    def factors():
+        for loc, V in blocks:
+            loc.matvec(V)
+
+    def dense():
+        for loc, V in blocks:
+            dX = np.ascontiguousarray(V.transpose(2, 0, 1))  # (n, 2m, 3)
+            np.matmul(np.ascontiguousarray(np.moveaxis(loc.full(), -1, 0)), dX)
+
+    from polymech.energy.base import packed_layout
+
+    chunks = [(s, lo, hi) for s in asm.sets for lo, hi in s.chunks()]
+
+    def diag_packed():  # as before: the packed blocks, their diagonal rows
+        for s, lo, hi in chunks:
+            loc = asm._local(s, gather(Y, s.pos[lo:hi]), s.ids[lo:hi], 2)
+            loc.assemble()[packed_layout(s.m).off]
+
+    def diag_factors():  # the library: Local.diagonal
+        for s, lo, hi in chunks:
+            asm._local(s, gather(Y, s.pos[lo:hi]), s.ids[lo:hi], 2).diagonal()
+
+    return (h, hm, dg, _median(factors, repeat), _median(dense, repeat),
+            _median(diag_factors, repeat), _median(diag_packed, repeat))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[1000, 10000, 100000])
@@ -66,6 +120,7 @@ def main(argv=None):
     print(f"{'N':>7} {'variant':<22} {'E+g ms':>8} {'H ms':>8} {'H/(E+g)':>8} {'H / lib H':>10}")
     print("-" * 68)
     chunk = assembly.CHUNK
+    mixed = []
     for n in args.sizes:
         mesh = pm.generate.voronoi(n, seed=args.seed)
         rows = []
@@ -80,6 +135,15 @@ def main(argv=None):
         for name, eg, h in rows:
             print(f"{n:>7} {name:<22} {1e3 * eg:>8.1f} {1e3 * h:>8.1f} {h / eg:>8.2f} "
                   f"{h / h_lib:>10.2f}")
+        mixed.append((n, *_mixed(mesh, args.repeat)))
+    print()
+    print(f"{'N':>7} {'H ms':>8} {'H+mixed':>8} {'diag ms':>8} {'hGX fact':>9} {'hGX dense':>10} "
+          f"{'dense/fact':>10} {'dg fact':>8} {'dg packed':>10} {'packed/fact':>11}")
+    print("-" * 98)
+    for n, h, hm, dg, fa, de, df, dp in mixed:
+        print(f"{n:>7} {1e3 * h:>8.1f} {1e3 * hm:>8.1f} {1e3 * dg:>8.1f} {1e3 * fa:>9.1f} "
+              f"{1e3 * de:>10.1f} {de / fa:>10.2f} {1e3 * df:>8.1f} {1e3 * dp:>10.1f} "
+              f"{dp / df:>11.2f}")
     return 0
 
 

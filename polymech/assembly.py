@@ -538,12 +538,16 @@ class Assembler:
                     loc.assemble(out=buf[off:off + (hi - lo) * packed_layout(m).P])
                 if mixed:
                     X = Y if reference is None else gather(reference, s.pos[lo:hi])
-                    V = _strain_columns(X)  # (2m, 3, nb)
-                    dE += np.einsum("nI,Ikn->k", loc.gradient.reshape(hi - lo, -1), V)
-                    if order >= 2:  # h G X per element, from the factors (Local.matvec)
-                        xl = loc.matvec(V)
-                        d2E += np.einsum("Ikn,Iln->kl", V, xl)
-                        xvals[:, glo:ghi] = xl.transpose(1, 2, 0).reshape(3, -1)
+                    nb = hi - lo
+                    dX = strain_displacements(centred(X)).reshape(nb, 2 * m, 3)
+                    dE += loc.gradient.reshape(-1) @ dX.reshape(-1, 3)
+                    if order >= 2:
+                        # h G X from the packed blocks the Hessian just made (Local.matvec, from
+                        # the factors, costs 1.2 x as much in all here: 4.4 against 3.7 ms at
+                        # 10^4 cells, benchmarks/bench_assembly.py; it serves diagonal())
+                        xl = np.matmul(np.ascontiguousarray(np.moveaxis(loc.full(), -1, 0)), dX)
+                        d2E += dX.reshape(-1, 3).T @ xl.reshape(-1, 3)
+                        xvals[:, glo:ghi] = xl.reshape(-1, 3).T
             # one scatter per group, not one full-length bincount per chunk
             grad += np.bincount(gdofs, gvals, minlength=n)
             if xvals is not None:

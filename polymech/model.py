@@ -101,12 +101,15 @@ class Model:
         ):
             raise ParameterError("mesh topology differs from the model's")
 
-    def rebind(self, mesh, cell_map=None) -> "Model":
+    def rebind(self, mesh, cell_map=None, vertex_map=None) -> "Model":
         """The same terms on a mesh whose topology changed: after T1 swaps per-cell parameters
-        carry over (cells keep their ids) and per-edge ones are remapped by the pair of cells
-        an edge separates; after T2 removals ``cell_map`` (new id of every old cell, −1 for a
-        removed one) drops the removed cells' parameters."""
-        terms = [t.remap(self.topology, mesh.topology, cell_map) for t in self.terms]
+        carry over (cells keep their ids) and per-edge ones are remapped by the pair of
+        vertices and the pair of cells of an edge (:meth:`polymech.energy.LineTension.remap`);
+        after T2 removals ``cell_map`` (new id of every old cell, −1 for a removed one) drops
+        the removed cells' parameters; after two-fold vertices were dissolved ``vertex_map``
+        (new id of every old vertex, −1 for a removed one) keeps the edges' identities."""
+        terms = [t.remap(self.topology, mesh.topology, cell_map, vertex_map)
+                 for t in self.terms]
         return Model(mesh, terms, self.meta)
 
     def cell_parameters(self) -> dict:

@@ -151,6 +151,16 @@ def test_a_mesh_far_from_unit_area_is_noted_and_unit_area_rescales_it(tmp_path, 
     ref = json.loads(capsys.readouterr().out)
     assert ref["message"] == "" and not caplog.records
     assert scaled["relaxed"]["G"] == pytest.approx(ref["relaxed"]["G"], rel=1e-10)
+    # --unit-area rescales the vertices, not per-cell parameters of the mesh's cell data
+    n = unit.n_cells
+    pm.io.write_mesh(unit.scaled(5.0).with_cell_data(K=np.ones(n), A0=np.full(n, 25.0),
+                                                     Gamma=np.ones(n), P0=np.full(n, 18.0)),
+                     tmp_path / "cd.vtu")
+    main(["moduli", str(tmp_path / "cd.vtu"), "--no-relax", "--json"])
+    assert "A0" not in json.loads(capsys.readouterr().out)["message"]  # consistent units
+    main(["moduli", str(tmp_path / "cd.vtu"), "--unit-area", "--no-relax", "--json"])
+    msg = json.loads(capsys.readouterr().out)["message"]
+    assert "0.04 x the model's A0 (25)" in msg and "not the per-cell A0" in msg
     # a small mesh (swelling) is noted the other way
     pm.io.write_mesh(unit.scaled(0.1), tmp_path / "small.vtu")
     main(["moduli", str(tmp_path / "small.vtu"), *args])

@@ -95,13 +95,92 @@ def test_candidates_are_two_fold_vertices_at_short_edges_one_per_neighbourhood()
 
 
 def test_a_cell_is_never_left_with_fewer_than_three_corners():
-    mesh = pm.generate.voronoi(200, seed=2)
-    tri = int(np.flatnonzero(mesh.topology.sides == 3)[0])
-    corners = mesh.indices[mesh.offsets[tri]:mesh.offsets[tri + 1]]
-    side = int(mesh.topology.edges.side[mesh.offsets[tri]])
-    two = insert_twofold(mesh, side, 0.5)
+    """An open triangle: every corner is two-fold, none can go. An open square: one corner
+    can, and then no second one (the count of corners left is updated within a batch; the
+    opposite corner is no neighbour of the first). dissolve_twofold itself refuses a vertex
+    of three edges and a removal that leaves a cell two corners."""
+    tri = PolygonMesh(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.array([0, 3]),
+                      np.arange(3))
+    assert twofold_candidates(tri, np.inf).tolist() == []
+    sq = PolygonMesh(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+                     np.array([0, 4]), np.arange(4))
+    assert len(twofold_candidates(sq, np.inf)) == 1
     with pytest.raises(MeshError, match="fewer|corners"):
-        dissolve_twofold(two, [mesh.n_vertices, int(corners[2])])
+        dissolve_twofold(sq, [0, 2])
+    mesh = pm.generate.voronoi(30, seed=2)
+    with pytest.raises(MeshError, match="has 3 edges"):
+        dissolve_twofold(mesh, [0])
+
+
+def _spike_patch():
+    """Open patch: cell P (vertices 0-8) with a spike 5-6-7 reaching down to y = -0.002, cell Q
+    on the left (0 and 8 are three-fold). Vertex 1 is 0.01 below 0: the side 0-2 replacing it
+    would cross the spike. Vertex 4 is 0.015 from corner 3 (both two-fold): harmless."""
+    verts = np.array([[0, 0], [0, -0.01], [4, 0], [4, 2], [3.985, 2], [2.1, 2], [2, -0.002],
+                      [1.9, 2], [0, 2.0], [-2, 2], [-2, 0]], dtype=float)
+    return PolygonMesh(verts, np.array([0, 9, 13]), np.r_[np.arange(9), [0, 8, 9, 10]])
+
+
+def test_a_dissolving_that_would_cross_another_side_is_not_made():
+    """The vertex whose replacing side would cross its cell's spike is no candidate, the
+    harmless one in the same cell still is, at every threshold from its edge's length up
+    (each vertex is decided on its own: candidates grow with the threshold)."""
+    from polymech.mesh.validate import self_intersections
+
+    mesh = _spike_patch()
+    assert self_intersections(mesh, mesh.corner_positions()) == []
+    crossed, _ = dissolve_twofold(mesh, [1])  # made anyway: side 0-2 crosses the spike
+    assert self_intersections(crossed, crossed.corner_positions()) != []
+    for thr in (0.011, 0.016, 0.02, 0.1, np.inf):
+        cand = twofold_candidates(mesh, thr).tolist()
+        assert 1 not in cand
+        assert bool({3, 4} & set(cand)) == (thr > 0.015)  # either end of edge 3-4
+        new, _ = dissolve_twofold(mesh, cand)
+        assert self_intersections(new, new.corner_positions()) == []
+        assert (new.cell_areas() > 0).all()
+
+
+def test_pending_and_apply_agree_on_two_fold_vertices():
+    """Newton stops for an urgent change at a quarter of the T1 threshold and the driver then
+    applies every change below the threshold: a change found at the smaller threshold is made
+    (before: the bad vertex in the same cell hid the good one, 'T1/T2 transitions are due but
+    none could be applied')."""
+    from polymech.relaxation import RelaxOptions, topology
+    from polymech.relaxation.state import State
+
+    verts = np.array([[0, 0], [0, -0.01], [4, 0], [4, 2], [2.1, 2], [2, -0.002], [1.9, 2],
+                      [0.005, 2], [0, 2.0], [-2, 2], [-2, 0]], dtype=float)
+    mesh = PolygonMesh(verts, np.array([0, 9, 13]), np.r_[np.arange(9), [0, 8, 9, 10]])
+    opts = RelaxOptions()
+    st = State(pm.Model.vertex_model(mesh, 3.6, 1.0), mesh, opts.box)
+    assert topology.pending(st, opts, urgent=True)
+    tlog = topology.TopologyLog()
+    new = topology.apply(st, opts, tlog, {})
+    assert new is not None and [r["vertex"] for r in tlog.twofold] == [7]
+    rr = pm.relax(st.model, mesh, first_order="none")
+    assert rr.status == "ok", rr.message
+
+
+def test_a_dart_is_not_inverted_and_a_neighbour_is_not_cut():
+    """Two more ways a straight side can break the tiling, both refused: the tip of a dart
+    (the cell would turn clockwise) and a boundary corner whose replacing side would cut
+    through a neighbouring cell reaching into the corner's triangle."""
+    dart = PolygonMesh(np.array([[0.0, 0.0], [0.05, -0.3], [2.0, 0.0], [1.0, -0.12],
+                                 [1.0, 1.0]]),
+                       np.array([0, 4, 8]), np.array([0, 1, 2, 3, 0, 3, 2, 4]))
+    assert (dart.cell_areas() > 0).all()
+    flipped, _ = dissolve_twofold(dart, [1])
+    assert flipped.cell_areas()[0] < 0  # what dissolving the tip would do
+    assert 1 not in twofold_candidates(dart, np.inf).tolist()
+    V = {"u": (0, 0), "v": (0.1, 0.5), "w": (4, 0), "p1": (4, 4), "p2": (0, 4),
+         "t": (0.6, 0.2), "r1": (0.6, -1), "r2": (-2, -1), "r3": (-2, 4)}
+    names = list(V)
+    idx = {k: i for i, k in enumerate(names)}
+    cells = ["u", "v", "w", "p1", "p2"], ["t", "u", "p2", "r3", "r2", "r1"]
+    mesh = PolygonMesh(np.array([V[k] for k in names], dtype=float), np.array([0, 5, 11]),
+                       np.array([idx[k] for k in cells[0] + cells[1]]))
+    assert (mesh.cell_areas() > 0).all()
+    assert idx["v"] not in twofold_candidates(mesh, np.inf).tolist()
 
 
 def test_a_point_sliding_onto_its_neighbour_is_dissolved_not_a_singular_state():
@@ -159,19 +238,34 @@ def test_a_watershed_segmentation_relaxes_where_its_chain_points_slide(seed):
     assert res.ok and 0.03 < res.relaxed.G < 0.1
 
 
-def test_a_dissolving_that_would_cross_another_side_is_not_made():
-    """A jagged cell: the straight side replacing the kink at vertex 1 would cross another of
-    its sides, so that vertex is kept out of a batch (the cell stays a simple polygon)."""
-    from polymech.mesh.changes import _simple_after_dissolving
-    from polymech.mesh.validate import self_intersections
 
-    verts = np.array([[0.0, 0.0], [0.05, -1.0], [2.0, 0.2], [1.0, 0.05], [1.0, 1.0], [0.0, 1.0]])
-    mesh = PolygonMesh(verts, np.array([0, 6]), np.arange(6))
-    assert mesh.cell_areas()[0] > 0 and self_intersections(mesh, mesh.corner_positions()) == []
-    crossed, _ = dissolve_twofold(mesh, [1])  # made anyway: side (0, 0)-(2, 0.2) crosses x = 1
-    assert self_intersections(crossed, crossed.corner_positions()) != []
-    assert _simple_after_dissolving(mesh, [1]).tolist() == []
-    assert _simple_after_dissolving(mesh, [4]).tolist() == [4]
-    for v in twofold_candidates(mesh, np.inf).tolist():
-        new, _ = dissolve_twofold(mesh, [v])
-        assert self_intersections(new, new.corner_positions()) == []
+def test_per_edge_tension_stays_with_its_edge_and_the_merged_edge_takes_the_mean():
+    """Per-edge Λ on a chain of two edges between the same two cells: a rebind to the same
+    mesh keeps every value (before: both halves got the first one's), dissolving the chain
+    point gives the merged edge the mean of its halves and every other edge its own value."""
+    mesh = pm.generate.voronoi(30, seed=1)
+    two = insert_twofold(mesh, int(np.argmax(mesh.edge_lengths())), 0.5)
+    lam = np.linspace(0.1, 0.2, two.topology.edges.n)
+    model = pm.Model.vertex_model(two, 3.7, 1.0, tension=lam)
+    v = mesh.n_vertices
+    halves = np.flatnonzero((two.topology.edges.verts == v).any(axis=1))
+    assert lam[halves[0]] != lam[halves[1]]
+    np.testing.assert_array_equal(model.rebind(two).term("tension").Lambda, lam)
+    back, _ = dissolve_twofold(two, [v])
+    kept = np.ones(two.n_vertices, dtype=bool)
+    kept[v] = False
+    vmap = np.where(kept, np.cumsum(kept) - 1, -1)
+    new = np.asarray(model.rebind(back, vertex_map=vmap).term("tension").Lambda)
+    old_key = {tuple(sorted(vmap[r])): lam[i] for i, r in enumerate(two.topology.edges.verts)}
+    for i, r in enumerate(back.topology.edges.verts):
+        key = tuple(sorted(r))
+        if key in old_key:
+            assert new[i] == old_key[key]
+        else:  # the merged edge
+            assert new[i] == pytest.approx(lam[halves].mean(), rel=1e-15)
+    # and through a relaxation that dissolves it
+    near = insert_twofold(mesh, int(np.argmax(mesh.edge_lengths())), 0.004)
+    lam = np.linspace(0.05, 0.1, near.topology.edges.n)
+    rr = pm.relax(pm.Model.vertex_model(near, 3.5, 1.0, tension=lam), near)
+    assert rr.status == "ok" and rr.counters["twofold_dissolved"] == 1
+    assert rr.model.term("tension").Lambda.shape == (rr.mesh.topology.edges.n,)

@@ -109,11 +109,12 @@ AREA_SCALE_NOTE = 4.0
 
 
 def _scale_note(args, mesh, model):
-    """``model``, after noting (``args.input_notes``, and a warning in the log) a mesh whose
-    mean cell area is far from the model's mean A0 where the mesh was not rescaled: a tyssue
-    sheet or a mesh in pixels or µm read with ``--p0``/``--r`` (A0 = 1) relaxes toward cells
-    of area ~1, most likely not what was meant (tyssue's ``sheet6x5`` has mean area 0.02, its
-    ``15_cells_patch`` 26: that patch then shrinks until a boundary edge vanishes)."""
+    """``model``, after noting (``args.input_notes``, and a warning in the log) a mesh (not an
+    image) whose mean cell area is far from the model's mean A0: a tyssue sheet or a mesh in
+    pixels or µm read with ``--p0``/``--r`` (A0 = 1) relaxes toward cells of area ~1, most
+    likely not what was meant (tyssue's ``sheet6x5`` has mean area 0.02, its
+    ``15_cells_patch`` 26: that patch then shrinks until a boundary edge vanishes); and a mesh
+    rescaled by ``--unit-area`` whose per-cell A0 (cell data) stayed in the mesh's units."""
     import logging
 
     import numpy as np
@@ -123,8 +124,8 @@ def _scale_note(args, mesh, model):
     from .inputs import is_image
 
     mesh_arg = getattr(args, "mesh", None)
-    if getattr(args, "unit_area", False) or (mesh_arg is not None and is_image(mesh_arg)):
-        return model  # rescaled: images always are (to --a0 when given)
+    if mesh_arg is not None and is_image(mesh_arg):
+        return model  # in units of A0 by construction (--a0 when given)
     a0 = [np.asarray(t.A0, dtype=float) for t in model.terms if isinstance(t, AreaElasticity)]
     if not a0 or mesh.n_cells == 0:
         return model
@@ -135,9 +136,12 @@ def _scale_note(args, mesh, model):
     ratio = mean_a / mean_a0
     if 1.0 / AREA_SCALE_NOTE <= ratio <= AREA_SCALE_NOTE:
         return model
+    how = ("--unit-area rescaled the vertices, not the per-cell A0 of the mesh's cell data"
+           if getattr(args, "unit_area", False) else
+           "--unit-area rescales the mesh to unit mean cell area first")
     note = (f"the mesh's mean cell area {mean_a:.4g} is {ratio:.3g} x the model's A0 "
-            f"({mean_a0:.4g}): its cells {'shrink' if ratio > 1 else 'swell'} toward A0 in "
-            f"the relaxation; --unit-area rescales the mesh to unit mean cell area first")
+            f"({mean_a0:.4g}): its cells {'shrink' if ratio > 1 else 'swell'} toward A0 when "
+            f"relaxed; {how}")
     logging.getLogger("polymech.cli").warning(note)
     if not hasattr(args, "input_notes"):
         args.input_notes = []

@@ -324,9 +324,12 @@ class EnergyTerm:
         """Per-element parameter arrays, by name."""
         return {}
 
-    def remap(self, old_topology, new_topology, cell_map=None) -> "EnergyTerm":
+    def remap(self, old_topology, new_topology, cell_map=None,
+              vertex_map=None) -> "EnergyTerm":
         """The term on a new topology: after T1 swaps renumbered the edges, or T2 removals
-        (``cell_map``: new id of every old cell, −1 for removed ones) renumbered the cells.
+        (``cell_map``: new id of every old cell, −1 for removed ones) renumbered the cells, or
+        dissolved two-fold vertices (``vertex_map``: new id of every old vertex, −1 for the
+        removed ones) renumbered the vertices.
         Cell terms keep the parameters of the surviving cells; see
         :meth:`polymech.energy.LineTension.remap` for edge terms."""
         if self.support != "cells" or cell_map is None:

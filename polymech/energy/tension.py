@@ -35,12 +35,15 @@ class LineTension(EnergyTerm):
         """{'Lambda': (E,)}."""
         return {"Lambda": self.Lambda}
 
-    def remap(self, old_topology, new_topology, cell_map=None):
-        """Per-edge tensions on a new topology, matched by the (sorted) pair of cells an edge
-        separates (cells renumbered by ``cell_map`` after T2 removals); edges that did not
-        exist before (created by T1) get the mean tension of the edges that disappeared (of
-        all edges if none did). Where two cells share several edges (tiny periodic boxes) the
-        first one's tension is used."""
+    def remap(self, old_topology, new_topology, cell_map=None, vertex_map=None):
+        """Per-edge tensions on a new topology. An edge that is still there — the same pair
+        of vertices (through ``vertex_map`` where two-fold vertices were dissolved; the same
+        ids after T1 swaps) between the same pair of cells (through ``cell_map`` after T2) —
+        keeps its tension. A new edge between two cells that lost edges takes the mean of
+        those (the two halves of a dissolved vertex's chain become one edge); otherwise, where
+        the vertex ids are not comparable (after T2), the first old edge of its pair of cells;
+        an edge between cells that never met (made by T1) the mean tension of the edges that
+        disappeared (of all edges if none did)."""
         lam = np.asarray(self.Lambda, dtype=float)
         if np.all(lam == lam[0]):
             return LineTension(float(lam[0]))
@@ -53,12 +56,44 @@ class LineTension(EnergyTerm):
         base = int(max(oc.max(initial=0), nc.max(initial=0))) + 2
         okey = (oc[:, 0] + 1) * base + (oc[:, 1] + 1)
         nkey = (nc[:, 0] + 1) * base + (nc[:, 1] + 1)
-        uniq, first = np.unique(okey, return_index=True)  # first edge of each cell pair
-        pos = np.clip(np.searchsorted(uniq, nkey), 0, len(uniq) - 1)
-        found = uniq[pos] == nkey
-        gone = ~np.isin(okey, nkey) & (oc.min(axis=1) >= 0)
+        n_new = len(nkey)
+        out = np.full(n_new, np.nan)
+        ov = old_topology.edges.verts
+        if vertex_map is not None:
+            vm = np.append(np.asarray(vertex_map, dtype=np.int64), -1)
+            ov = vm[ov]
+        elif old_topology.n_vertices != new_topology.n_vertices:
+            ov = None  # vertex ids renumbered by a T2: match by cells only
+        if ov is not None:  # the same edge: its two vertices and its two cells
+            vb = int(new_topology.n_vertices) + 1
+            ovs, nvs = np.sort(ov, axis=1), np.sort(new_topology.edges.verts, axis=1)
+            ovk = np.where(ovs[:, 0] >= 0, ovs[:, 0] * vb + ovs[:, 1], -1)
+            nvk = nvs[:, 0] * vb + nvs[:, 1]
+            order = np.argsort(ovk, kind="stable")
+            at = np.clip(np.searchsorted(ovk[order], nvk), 0, len(order) - 1)
+            src = order[at]
+            same = (ovk[src] == nvk) & (okey[src] == nkey)
+            out[same] = lam[src[same]]
+            kept = np.zeros(len(okey), dtype=bool)
+            kept[src[same]] = True
+            lost = ~kept & (oc.min(axis=1) >= 0)  # interior edges no new edge continues
+            # a new edge between cells that lost edges: their mean (a dissolved chain point)
+            ukey, inv = np.unique(okey[lost], return_inverse=True)
+            mean = np.bincount(inv, lam[lost]) / np.bincount(inv)
+            todo = np.flatnonzero(~same)
+            if len(ukey) and len(todo):
+                pos = np.clip(np.searchsorted(ukey, nkey[todo]), 0, len(ukey) - 1)
+                hit = ukey[pos] == nkey[todo]
+                out[todo[hit]] = mean[pos[hit]]
+            gone = lost & ~np.isin(okey, nkey)
+        else:
+            uniq, first = np.unique(okey, return_index=True)  # first edge of each cell pair
+            pos = np.clip(np.searchsorted(uniq, nkey), 0, len(uniq) - 1)
+            found = uniq[pos] == nkey
+            out[found] = lam[first[pos[found]]]
+            gone = ~np.isin(okey, nkey) & (oc.min(axis=1) >= 0)
         fill = float(lam[gone].mean()) if gone.any() else float(lam.mean())
-        return LineTension(np.where(found, lam[first[pos]], fill))
+        return LineTension(np.where(np.isnan(out), fill, out))
 
     def local(self, block, out, order=2):
         """Energy ΛL, gradient ±Λt and Hessian (Λ/L) w wᵀ of the edges of ``block``."""

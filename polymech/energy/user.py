@@ -348,7 +348,7 @@ class UserTerm(EnergyTerm):
         out._values = None
         return out
 
-    def remap(self, old_topology, new_topology, cell_map=None):
+    def remap(self, old_topology, new_topology, cell_map=None, vertex_map=None):
         """The term on a new topology: per-cell parameters of the surviving cells (T2; T1
         keeps cell ids), per-edge ones matched by the pair of cells an edge separates as
         :meth:`polymech.energy.LineTension.remap` does (new edges: the mean of the lost
@@ -363,7 +363,7 @@ class UserTerm(EnergyTerm):
         from .tension import LineTension  # per-edge values follow the cell pair of an edge
 
         return self._rebound({k: LineTension(v).remap(old_topology, new_topology,
-                                                      cell_map).Lambda
+                                                      cell_map, vertex_map).Lambda
                               for k, v in self._values.items()})
 
     def _params(self, ids):

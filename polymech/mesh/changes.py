@@ -436,14 +436,19 @@ def _t1_loop(mesh, edges, lengths):
 
 def twofold_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
     """Two-fold vertices at an edge shorter than ``threshold``, which no T1 can take, that
-    can be dissolved (:func:`dissolve_twofold`), shortest edge first (vertex ids).
+    can be dissolved (:func:`dissolve_twofold`) together, in the order of their shortest edge
+    (vertex ids).
 
     A two-fold vertex has two edges: inside the tissue a point on the boundary of two cells (a
     segmentation's chain point, ``--edge-points``), on an open patch's boundary a corner of
     one cell. It is no junction: the vertex model's tensions slide it along its cells'
     boundary, onto a neighbour (an edge that vanishes, where the perimeter is not
     differentiable). Dissolvable: its corners are in distinct cells, each keeping at least
-    three corners, and no neighbour of it is dissolved in the same batch."""
+    three corners; no neighbour of it is dissolved in the same batch; and each of its cells,
+    without the corners of this batch, stays a counter-clockwise simple polygon — on an open
+    boundary the side that replaces the corner also crosses no side of the other cells at its
+    ends. The edges are taken shortest first and each vertex is decided on what came before
+    it, so the candidates below a threshold are among those below any larger one."""
     L = mesh.edge_lengths()
     short = np.flatnonzero(L < threshold)
     if len(short) == 0:
@@ -451,40 +456,111 @@ def twofold_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
     topo = mesh.topology
     e = topo.edges
     ends = e.verts[short]
-    ndeg = np.bincount(e.verts.ravel(), minlength=mesh.n_vertices)
+    ndeg = _edge_degree(topo, mesh.n_vertices)
     hit = (ndeg[ends] == 2).any(axis=1)
     if not hit.any():
         return np.zeros(0, dtype=int)
-    short = short[hit][np.argsort(L[short[hit]])]
+    short = short[hit][np.argsort(L[short[hit]], kind="stable")]
     off, corner = topo.vertex_corners
     cell = topo.cell_of_corner
-    sides = topo.sides.copy()
-    taken = np.zeros(mesh.n_vertices, dtype=bool)
+    taken = np.zeros(mesh.n_vertices, dtype=bool)  # dissolved, or next to a dissolved one
+    drop = np.zeros(mesh.n_vertices, dtype=bool)
+    Y = mesh.corner_positions()
     out = []
     for k in short:  # the few short edges at a two-fold vertex
-        for v in e.verts[k]:
+        for v in e.verts[k].tolist():
             if ndeg[v] != 2 or taken[v]:
                 continue
-            cs = cell[corner[off[v]:off[v + 1]]]
-            if len(np.unique(cs)) != len(cs) or (sides[cs] <= 3).any():
+            pos = corner[off[v]:off[v + 1]]
+            cs = cell[pos]
+            if len(np.unique(cs)) != len(cs):  # (a cell on both sides: tiny periodic boxes)
                 continue
-            at = np.flatnonzero((e.verts == v).any(axis=1))
-            nb = e.verts[at][e.verts[at] != v]
-            if taken[nb].any():
+            nb = _corner_neighbours(mesh, pos[0])
+            drop[v] = True  # its cells without this batch's corners: three corners or more,
+            if not _stays_valid(mesh, Y, cs, drop, v, nb):  # simple, counter-clockwise
+                drop[v] = False
                 continue
-            out.append(int(v))
+            out.append(v)
             taken[v] = True
-            taken[nb] = True
-            sides[cs] -= 1
+            taken[list(nb)] = True
             break
-    return _simple_after_dissolving(mesh, out).astype(int)
+    return np.array(out, dtype=int)
+
+
+def _edge_degree(topo, n_vertices) -> np.ndarray:
+    """Edges at each vertex, (V,)."""
+    return np.bincount(topo.edges.verts.ravel(), minlength=n_vertices)
+
+
+def _corner_neighbours(mesh, p) -> tuple[int, int]:
+    """The vertices before and after CSR corner ``p`` in its cell."""
+    c = int(mesh.topology.cell_of_corner[p])
+    lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
+    q = int(p) - lo
+    k = hi - lo
+    return int(mesh.indices[lo + (q - 1) % k]), int(mesh.indices[lo + (q + 1) % k])
+
+
+def _stays_valid(mesh, Y, cells, drop, v, nb) -> bool:
+    """Do ``cells``, without their corners at the vertices ``drop``, stay counter-clockwise
+    simple polygons, and (a corner of one cell on an open boundary) does the side replacing
+    vertex ``v`` between its neighbours ``nb`` cross no side of the other cells at them?"""
+    for c in cells.tolist():
+        lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
+        poly = Y[lo:hi][~drop[mesh.indices[lo:hi]]]
+        if not _simple_ccw(poly):
+            return False
+    if len(cells) == 1 and not mesh.periodic:
+        u, w = nb
+        a, b = mesh.vertices[u], mesh.vertices[w]
+        off, vc = mesh.topology.vertex_cells
+        others = set(vc[off[u]:off[u + 1]].tolist()) | set(vc[off[w]:off[w + 1]].tolist())
+        for c in others - {int(cells[0])}:
+            lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
+            P = Y[lo:hi]
+            Pn = np.roll(P, -1, axis=0)
+            ids, idn = mesh.indices[lo:hi], np.roll(mesh.indices[lo:hi], -1)
+            touch = (ids == u) | (ids == w) | (idn == u) | (idn == w)  # sides at u or w
+            if _crossing(a, b, P[~touch], Pn[~touch]).any():
+                return False
+    return True
+
+
+def _orient(p, q, r):
+    """Twice the signed area of triangles (p, q, r), broadcast over the rows."""
+    return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (
+        r[..., 0] - p[..., 0])
+
+
+def _crossing(a, b, c, d) -> np.ndarray:
+    """Do the segments a–b and c–d (rows of c, d (n, 2)) cross properly?"""
+    return ((_orient(a, b, c) * _orient(a, b, d) < 0)
+            & (_orient(c, d, a) * _orient(c, d, b) < 0))
+
+
+def _simple_ccw(poly) -> bool:
+    """Is the polygon ``poly`` (k, 2) counter-clockwise (positive area) with no two
+    non-adjacent sides crossing?"""
+    k = len(poly)
+    if k < 3:
+        return False
+    x = poly - poly[0]
+    xn = np.roll(x, -1, axis=0)
+    if not 0.5 * float(np.sum(x[:, 0] * xn[:, 1] - x[:, 1] * xn[:, 0])) > 0:
+        return False
+    if k < 4:
+        return True
+    i, j = np.triu_indices(k, 2)
+    keep = ~((i == 0) & (j == k - 1))
+    i, j = i[keep], j[keep]
+    return not _crossing(x[i], xn[i], x[j], xn[j]).any()
 
 
 def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
     """Remove two-fold vertices (:func:`twofold_candidates`): each of their cells loses that
     corner, their two edges become one (between the same cells), the other corners keep their
     positions and periodic images. Cells keep their ids; vertices after a removed one shift
-    down.
+    down (the new id of old vertex v is ``np.cumsum(kept)[v] − 1``).
 
     Returns
     -------
@@ -498,6 +574,11 @@ def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
         return mesh, []
     topo = mesh.topology
     V = mesh.n_vertices
+    ndeg = _edge_degree(topo, V)
+    if (ndeg[vertices] != 2).any():
+        v = int(vertices[ndeg[vertices] != 2][0])
+        raise MeshError(f"vertex {v} has {int(ndeg[v])} edges: only a two-fold vertex can be "
+                        "dissolved")
     drop = np.zeros(V, dtype=bool)
     drop[vertices] = True
     keep_corner = ~drop[mesh.indices]
@@ -512,8 +593,10 @@ def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
     off, corner = topo.vertex_corners
     records = []
     for v in vertices.tolist():
-        cs = [int(c) for c in cell[corner[off[v]:off[v + 1]]]]
-        at = (e.verts == v).any(axis=1)
+        pos = corner[off[v]:off[v + 1]]
+        cs = [int(c) for c in cell[pos]]
+        at = np.unique(np.concatenate([e.side[pos], e.side[[_prev_corner(mesh, p)
+                                                                for p in pos]]]))
         records.append({"vertex": v, "cells": tuple(cs + [-1] * (2 - len(cs))),
                         "position": tuple(float(x) for x in mesh.vertices[v]),
                         "length": float(L[at].min())})
@@ -525,35 +608,11 @@ def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
     return new, records
 
 
-def _simple_after_dissolving(mesh, vertices) -> np.ndarray:
-    """The subset of two-fold ``vertices`` whose removal leaves every cell at them a simple
-    polygon (the straight edge that replaces a kink must not cross another side of a jagged
-    cell): the cells' corner lists without those corners, checked for crossing sides."""
-    from .validate import side_crossings
-
-    vertices = np.asarray(vertices, dtype=np.int64)
-    if not len(vertices):
-        return vertices
-    topo = mesh.topology
-    off, corner = topo.vertex_corners
-    cell = topo.cell_of_corner
-    Y = mesh.corner_positions()
-    drop = np.zeros(mesh.n_vertices, dtype=bool)
-    drop[vertices] = True
-    cells = np.unique(np.concatenate([cell[corner[off[v]:off[v + 1]]] for v in vertices]))
-    pos = np.concatenate([np.arange(mesh.offsets[c], mesh.offsets[c + 1]) for c in cells])
-    owner = np.repeat(np.arange(len(cells)), np.diff(mesh.offsets)[cells])
-    keep = ~drop[mesh.indices[pos]]
-    pos, owner = pos[keep], owner[keep]
-    sub_off = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=len(cells)))])
-    sub = PolygonMesh(Y[pos], sub_off, np.arange(len(pos)))
-    bad = set()
-    for b, cross, _, _ in side_crossings(sub, sub.vertices):
-        bad.update(cells[b.cells[cross.any(axis=1)]].tolist())
-    if not bad:
-        return vertices
-    ok = [v for v in vertices.tolist() if not set(cell[corner[off[v]:off[v + 1]]]) & bad]
-    return np.array(ok, dtype=np.int64)
+def _prev_corner(mesh, p) -> int:
+    """The CSR position of the corner before ``p`` in its cell."""
+    c = int(mesh.topology.cell_of_corner[p])
+    lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
+    return lo + (int(p) - lo - 1) % (hi - lo)
 
 
 def t2_candidates(mesh: PolygonMesh, area_threshold, edge_threshold=0.0,

@@ -115,7 +115,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         out = newton(state, ctx, slow_exit=use_fire and ctx.n_fallbacks < MAX_FALLBACKS)
         state, last_ev = out.state, out.evaluation
         if out.kind == "topology":
-            n_before = ctx.tlog.n_t1 + ctx.tlog.n_t2
+            n_before = ctx.tlog.n_changes
             forced, ctx.forced_t1 = ctx.forced_t1, []
             at_convergence, ctx.at_convergence = ctx.at_convergence, False
             widen = _widen(opts) if at_convergence else 1.0
@@ -131,7 +131,7 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             ctx.unswappable.clear()  # edge ids of the old topology
             ctx.fold_counts.clear()
             ctx.set_tolerances(state.model, state.mesh)
-            batch = ctx.tlog.n_t1 + ctx.tlog.n_t2 - n_before
+            batch = ctx.tlog.n_changes - n_before
             # an urgent batch met far from the basin (max force above FIRE's hand-over force,
             # in a relaxation that began with FIRE): the topology has not settled, and Newton's
             # long steps there keep shrinking edges (10⁴ cells, seed 2: 9 and 11 Newton
@@ -332,11 +332,17 @@ def _creep(ctx, state, ev, maxf, smax) -> str:
     return text
 
 
-def _twofold_end(mesh, k) -> bool:
-    """Does edge ``k`` have a two-fold end (a vertex with two edges)?"""
+def _no_change_hint(opts, mesh, k) -> str:
+    """Why no topology change took the vanishing edge ``k``."""
+    if not opts.t1:
+        return "; T1 transitions are off (t1=False)"
     e = mesh.topology.edges
     ndeg = np.bincount(e.verts.ravel(), minlength=mesh.n_vertices)
-    return bool((ndeg[e.verts[k]] == 2).any())
+    if (ndeg[e.verts[k]] == 2).any():
+        return ("; its two-fold end could not be dissolved (a cell there would keep fewer than "
+                "three corners or stop being a simple counter-clockwise polygon, or the side "
+                "replacing it would cut a neighbour)")
+    return "; no T1 is possible there (not two trivalent vertices between four cells)"
 
 
 def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxResult:
@@ -354,14 +360,10 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         message = f"{message}; {note}" if message else note
     lengths = mesh.edge_lengths()
     min_edge = float(lengths.min()) if len(lengths) else float("nan")
-    hint = ("; T1 transitions are off (t1=False)" if not opts.t1 else
-            "; no T1 is possible there (not two trivalent vertices between four cells)")
     if status in (Status.NOT_CONVERGED, Status.OK) and min_edge < VANISHED * ctx.L_ref:
         k = int(np.argmin(lengths))
         a, b = (int(x) for x in mesh.topology.edges.verts[k])
-        if opts.t1 and _twofold_end(mesh, k):
-            hint = ("; its two-fold end could not be dissolved (a cell there would keep "
-                    "fewer than three corners, or the side replacing it would cross another)")
+        hint = _no_change_hint(opts, mesh, k)
         status = Status.SINGULAR
         message = (f"edge ({a}, {b}) vanishes (length {min_edge:.2g}, mean "
                    f"{float(lengths.mean()):.3g}): the perimeter term is not differentiable "
@@ -370,6 +372,7 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         k = _sliding_edge(ctx, state, ev, lengths)
         if k is not None:
             a, b = (int(x) for x in mesh.topology.edges.verts[k])
+            hint = _no_change_hint(opts, mesh, k)
             message = (f"{message}; edge ({a}, {b}) is vanishing (length "
                        f"{float(lengths[k]):.2g}, mean {float(lengths.mean()):.3g}) and the "
                        f"largest unbalanced force ({maxf:.2g}) is at its end: the state slides "
@@ -398,9 +401,10 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
                      f"{ctx.history[0][1]:.6g} -> {ev.energy:.6g}, final state stable")
     if ctx.tlog.twofold:
         tw = ctx.tlog.twofold
+        where = ", ".join(f"{a}|{b}" if b >= 0 else f"{a}|outside"
+                          for a, b in (r["cells"] for r in tw[:5]))
         notes.append(f"{len(tw)} two-fold vertex(es) dissolved where an edge at one fell below "
-                     f"the T1 threshold (between cells "
-                     f"{', '.join(str(r['cells']) for r in tw[:5])}{', ...' if len(tw) > 5 else ''})")
+                     f"the T1 threshold (between cells {where}{', ...' if len(tw) > 5 else ''})")
     if ctx.tlog.n_t2:
         cells = [r["cell"] for r in ctx.tlog.t2]
         notes.append(f"{len(cells)} collapsing triangle(s) removed by T2 (cells "

@@ -159,7 +159,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     changes_on = opts.t1 or opts.t2
     if changes_on and topology.pending(state, opts):  # the start's short edges
         state = topology.apply(state, opts, ctx.tlog, ctx.timings) or state
-        if state.nv != len(sv):  # a T2 renumbered the vertices
+        if state.nv != len(sv):  # vertices renumbered (a T2, a dissolved two-fold vertex)
             sv = _step_scale(state, ctx)
     if len(box_modes):
         state = affine_box_step(state, ctx, box_modes)
@@ -237,17 +237,17 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
         if due:
             coll = ctx.collapsed(state)
             if changes_on and topology.pending(state, opts):
-                nv_old, n1, n2 = state.nv, ctx.tlog.n_t1, ctx.tlog.n_t2
+                nv_old, n1, n_all = state.nv, ctx.tlog.n_t1, ctx.tlog.n_changes
                 new = topology.apply(state, opts, ctx.tlog, ctx.timings)
                 if new is not None:
                     # settled = a change rate below QUIET_RATE per cell (not "no change at all":
                     # at 10^5 cells some edge somewhere swaps every few steps, and FIRE never
                     # handed over); Newton takes the remaining swaps in deferred batches
-                    n_changes = ctx.tlog.n_t1 - n1 + ctx.tlog.n_t2 - n2
+                    n_changes = ctx.tlog.n_changes - n_all
                     if n_changes > QUIET_RATE * state.mesh.n_cells:
                         quiet = 0
                     state, bad = new, False  # the topology change was the way out
-                    if state.nv != nv_old:  # a T2 renumbered the vertices
+                    if state.nv != nv_old:  # vertices renumbered (T2, two-fold vertex)
                         v = np.zeros((state.nv, 2))
                     else:  # T1 keeps vertex ids; the swapped pairs start at rest
                         v[[x for r in ctx.tlog.t1[n1:] for x in r["edge"]]] = 0.0

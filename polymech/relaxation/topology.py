@@ -42,6 +42,11 @@ class TopologyLog:
         """T2 transitions so far."""
         return len(self.t2)
 
+    @property
+    def n_changes(self):
+        """Topology changes of every kind so far (T1, T2, dissolved two-fold vertices)."""
+        return len(self.t1) + len(self.t2) + len(self.twofold)
+
 
 def t1_threshold(mesh, opts) -> float:
     """Absolute T1 threshold: ``opts.t1_threshold`` × the current mean edge length (a
@@ -200,7 +205,9 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
             for r in recs:
                 r["cells"] = tuple(int(cell_ids[c]) if c >= 0 else -1 for c in r["cells"])
             tlog.twofold.extend(recs)
-            model = model.rebind(new_mesh)
+            kept = np.ones(mesh.n_vertices, dtype=bool)
+            kept[two] = False
+            model = model.rebind(new_mesh, vertex_map=np.where(kept, np.cumsum(kept) - 1, -1))
             mesh = new_mesh
             changed = True
             log.info("%d two-fold vertex(es) dissolved (total %d)", len(recs),
