@@ -506,3 +506,30 @@ def test_ring_cell_and_merged_junctions():
     assert ia["n_merged_junctions"] == 0 and ib["n_merged_junctions"] > 0
     assert b.n_cells == a.n_cells and b.n_vertices == a.n_vertices - ib["n_merged_junctions"]
     assert (b.topology.vertex_degree == 4).sum() >= ib["n_merged_junctions"] // 2
+
+
+def test_a_background_region_inside_the_tissue_is_kept_as_a_hole_and_said_so(tissue):
+    """An interior cell's pixels set to background: a hole of the patch (free boundary), kept
+    where it is at least --min-area, and the notes say so with its size; above --min-area
+    it is filled as a pinhole between cells would be."""
+    L = tissue.copy()
+    lab = L[256, 256]
+    n_px = int((L == lab).sum())
+    L[L == lab] = 0  # the background label
+    mesh, info = image_to_mesh(L)
+    import re
+
+    kept = [n for n in info["notes"] if "kept as holes" in n]
+    assert len(kept) == 1 and kept[0].startswith("1 background region(s) inside the tissue")
+    lo, hi, above = (int(x) for x in re.search(r"\((\d+)-(\d+) px;.*above (\d+) px",
+                                               kept[0]).groups())
+    assert lo == hi == above and abs(lo - n_px) <= 8  # (the cleaning moves a few pixels)
+    e = mesh.topology.edges
+    assert mesh.n_cells == N_CELLS - 1
+    filled, info2 = image_to_mesh(L, min_area=hi + 1)
+    assert not any("kept as holes" in n for n in info2["notes"])
+    assert any("hole(s) of background inside the tissue filled" in n for n in info2["notes"])
+    # the hole is a second boundary loop of the patch: more boundary edges than without it
+    full, _ = image_to_mesh(tissue)
+    fe = full.topology.edges
+    assert (e.cells[:, 1] < 0).sum() > (fe.cells[:, 1] < 0).sum()

@@ -352,6 +352,17 @@ def clean_cells(img, *, min_area=None, drop_border=False):
     nsplit = len(labels) - len(np.unique(labels))
     if nsplit:
         notes.append(f"{nsplit} extra cell(s) from labels split into disconnected regions")
+    # background enclosed by the tissue and at least min_area: kept, as holes of the patch
+    pairs, _ = adjacency(comp, len(val))
+    border = np.zeros(len(val) + 1, dtype=bool)
+    border[pairs[pairs[:, 1] == len(val), 0]] = True
+    inner = np.flatnonzero(~cell & ~border[:len(val)])
+    if len(inner):
+        a = np.bincount(comp.ravel(), minlength=len(val))[inner]
+        notes.append(f"{len(inner)} background region(s) inside the tissue kept as holes "
+                     f"({int(a.min())}-{int(a.max())} px; free boundaries, as the outside; "
+                     f"--min-area above {int(a.max())} px fills them, and merges the cells "
+                     f"below it)")
     return out, labels, notes
 
 
