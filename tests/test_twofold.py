@@ -269,3 +269,60 @@ def test_per_edge_tension_stays_with_its_edge_and_the_merged_edge_takes_the_mean
     rr = pm.relax(pm.Model.vertex_model(near, 3.5, 1.0, tension=lam), near)
     assert rr.status == "ok" and rr.counters["twofold_dissolved"] == 1
     assert rr.model.term("tension").Lambda.shape == (rr.mesh.topology.edges.n,)
+
+
+def test_a_boundary_edge_keeps_its_tension_through_a_boundary_t1_and_a_dissolve():
+    """On an open patch: a boundary T1 moves an end of a cell's boundary edge (its vertex pair
+    changes), and dissolving a boundary corner merges two boundary edges; where a cell has one
+    boundary edge before and after, it keeps its tension, and the merged edge takes the mean
+    of its halves (found by review: both fell to the mean of all edges)."""
+    from polymech.energy import LineTension
+    from polymech.mesh import changes
+
+    mesh = _patch()
+    topo = mesh.topology
+    lam = np.random.default_rng(0).uniform(0.5, 1.5, topo.edges.n)
+    pairs = lambda t: [tuple(x) for x in np.sort(t.edges.cells, axis=1).tolist()]  # noqa: E731
+    checked = 0
+    for k in changes.t1_candidates(mesh, np.inf)[:12]:
+        if -1 not in changes.swap_cells(topo, k):
+            continue
+        new, recs = changes.t1(mesh, np.array([k]), 0.05 * mesh.edge_lengths().mean())
+        if not recs:
+            continue
+        got = LineTension(lam).remap(topo, new.topology).Lambda
+        op, npr = pairs(topo), pairs(new.topology)
+        for i, p in enumerate(npr):
+            if -1 in p and op.count(p) == 1 and npr.count(p) == 1:
+                assert got[i] == lam[op.index(p)]
+                checked += 1
+    assert checked >= 10
+    edge = int(np.flatnonzero(topo.edges.cells[:, 1] < 0)[0])
+    two = insert_twofold(mesh, edge, 0.5)
+    v = mesh.n_vertices
+    lam = np.linspace(0.1, 0.2, two.topology.edges.n)
+    halves = np.flatnonzero((two.topology.edges.verts == v).any(axis=1))
+    back, _ = dissolve_twofold(two, [v])
+    kept = np.ones(two.n_vertices, dtype=bool)
+    kept[v] = False
+    vmap = np.where(kept, np.cumsum(kept) - 1, -1)
+    got = LineTension(lam).remap(two.topology, back.topology, vertex_map=vmap).Lambda
+    merged = [i for i, r in enumerate(back.topology.edges.verts)
+              if set(r) == {vmap[x] for x in two.topology.edges.verts[halves].ravel()} - {-1}]
+    assert got[merged[0]] == pytest.approx(lam[halves].mean(), rel=1e-15)
+
+
+def test_a_boundary_corner_is_kept_where_another_cell_reaches_into_its_triangle():
+    """A reflex boundary corner v of cell c next to its ends u and w: dissolving it hands the
+    triangle u-v-w to c, and a cell X (touching neither u nor w) reaches into it; refused."""
+    V = np.array([[0, 0], [1.9, 0.3], [2, 0], [2, 1], [0, 1], [3, 0], [3, 1],
+                  [0.6, -1], [1.4, -1], [1.4, -0.05], [1.0, 0.08], [0.6, -0.05]], dtype=float)
+    polys = [[0, 1, 2, 3, 4], [2, 5, 6, 3], [7, 8, 9, 10, 11]]
+    mesh = PolygonMesh(V, np.concatenate([[0], np.cumsum([len(p) for p in polys])]),
+                       np.concatenate(polys))
+    assert (mesh.cell_areas() > 0).all()
+    assert _edge_degree(mesh)[1] == 2
+    assert 1 not in twofold_candidates(mesh, np.inf).tolist()
+    # without X the same corner may go
+    alone = PolygonMesh(V[:7], np.array([0, 5, 9]), np.concatenate(polys[:2]))
+    assert 1 in twofold_candidates(alone, 0.35).tolist()

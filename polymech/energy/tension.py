@@ -76,8 +76,9 @@ class LineTension(EnergyTerm):
             out[same] = lam[src[same]]
             kept = np.zeros(len(okey), dtype=bool)
             kept[src[same]] = True
-            lost = ~kept & (oc.min(axis=1) >= 0)  # interior edges no new edge continues
-            # a new edge between cells that lost edges: their mean (a dissolved chain point)
+            lost = ~kept  # edges no new edge continues (boundary edges too: a patch's)
+            # a new edge between cells that lost edges (or a cell and the outside): their
+            # mean (a dissolved chain point, a boundary edge whose end a T1 moved)
             ukey, inv = np.unique(okey[lost], return_inverse=True)
             mean = np.bincount(inv, lam[lost]) / np.bincount(inv)
             todo = np.flatnonzero(~same)
@@ -85,7 +86,7 @@ class LineTension(EnergyTerm):
                 pos = np.clip(np.searchsorted(ukey, nkey[todo]), 0, len(ukey) - 1)
                 hit = ukey[pos] == nkey[todo]
                 out[todo[hit]] = mean[pos[hit]]
-            gone = lost & ~np.isin(okey, nkey)
+            gone = lost & (oc.min(axis=1) >= 0) & ~np.isin(okey, nkey)
         else:
             uniq, first = np.unique(okey, return_index=True)  # first edge of each cell pair
             pos = np.clip(np.searchsorted(uniq, nkey), 0, len(uniq) - 1)

@@ -214,8 +214,9 @@ def _tile(tile, mesh):
 
 def input_displacement(result):
     """Displacement (V, 2) of every vertex from the input mesh to the relaxed state, or None
-    when the input mesh is unknown or its vertices are not the state's (T2 removals). The
-    image of vertex v at lattice image n moves by this plus n (box_rel − box_in).
+    when the input mesh is unknown or its vertices are not the state's (T2 removals, dissolved
+    two-fold vertices). The image of vertex v at lattice image n moves by this plus
+    n (box_rel − box_in).
 
     Periodic: each relaxed vertex is matched to the image of its input vertex that the box
     change F (box_rel = box_in Fᵀ) carries nearest to it (the minimum image of x_rel − F x_in

@@ -434,7 +434,7 @@ def _t1_loop(mesh, edges, lengths):
     return new, records
 
 
-def twofold_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
+def twofold_candidates(mesh: PolygonMesh, threshold, limit=None) -> np.ndarray:
     """Two-fold vertices at an edge shorter than ``threshold``, which no T1 can take, that
     can be dissolved (:func:`dissolve_twofold`) together, in the order of their shortest edge
     (vertex ids).
@@ -446,9 +446,10 @@ def twofold_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
     differentiable). Dissolvable: its corners are in distinct cells, each keeping at least
     three corners; no neighbour of it is dissolved in the same batch; and each of its cells,
     without the corners of this batch, stays a counter-clockwise simple polygon — on an open
-    boundary the side that replaces the corner also crosses no side of the other cells at its
-    ends. The edges are taken shortest first and each vertex is decided on what came before
-    it, so the candidates below a threshold are among those below any larger one."""
+    patch no side crosses the one that replaces the corner and no vertex lies in the triangle
+    that changes hands. The edges are taken shortest first and each vertex is decided on what
+    came before it, so the candidates below a threshold are among those below any larger one.
+    ``limit``: stop after that many (``pending`` asks whether there is one)."""
     L = mesh.edge_lengths()
     short = np.flatnonzero(L < threshold)
     if len(short) == 0:
@@ -484,6 +485,8 @@ def twofold_candidates(mesh: PolygonMesh, threshold) -> np.ndarray:
             taken[v] = True
             taken[list(nb)] = True
             break
+        if limit is not None and len(out) >= limit:
+            break
     return np.array(out, dtype=int)
 
 
@@ -510,19 +513,20 @@ def _stays_valid(mesh, Y, cells, drop, v, nb) -> bool:
         poly = Y[lo:hi][~drop[mesh.indices[lo:hi]]]
         if not _simple_ccw(poly):
             return False
-    if len(cells) == 1 and not mesh.periodic:
+    if not mesh.periodic:  # the triangle u-v-w changes hands: nothing else may be in it
         u, w = nb
-        a, b = mesh.vertices[u], mesh.vertices[w]
-        off, vc = mesh.topology.vertex_cells
-        others = set(vc[off[u]:off[u + 1]].tolist()) | set(vc[off[w]:off[w + 1]].tolist())
-        for c in others - {int(cells[0])}:
-            lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
-            P = Y[lo:hi]
-            Pn = np.roll(P, -1, axis=0)
-            ids, idn = mesh.indices[lo:hi], np.roll(mesh.indices[lo:hi], -1)
-            touch = (ids == u) | (ids == w) | (idn == u) | (idn == w)  # sides at u or w
-            if _crossing(a, b, P[~touch], Pn[~touch]).any():
-                return False
+        X = mesh.vertices
+        a, b, c = X[u], X[w], X[v]
+        e = mesh.topology.edges.verts
+        far = ~np.isin(e, (u, v, w)).any(axis=1)
+        if _crossing(a, b, X[e[far, 0]], X[e[far, 1]]).any():  # no side across u-w
+            return False
+        s = np.sign(_orient(a, c, b))
+        o1, o2, o3 = _orient(a, c, X) * s, _orient(c, b, X) * s, _orient(b, a, X) * s
+        inside = (o1 > 0) & (o2 > 0) & (o3 > 0)
+        inside[[u, v, w]] = False
+        if inside.any():  # no vertex inside it (a cell reaching into a reflex corner)
+            return False
     return True
 
 

@@ -164,7 +164,7 @@ def pending(state, opts, urgent=False) -> bool:
             if mesh.edge_lengths().min() >= thr:
                 return False
         return (len(changes.t1_candidates(mesh, thr)) > 0
-                or len(changes.twofold_candidates(mesh, thr)) > 0)
+                or len(changes.twofold_candidates(mesh, thr, limit=1)) > 0)
     return False
 
 
