@@ -115,6 +115,13 @@ def test_relaxation_with_t2_keeps_books_and_parameters():
     np.testing.assert_array_equal(rr.model.cell_parameters()["K"], K[kept])
     assert rr.max_force <= 1e-10
     _valid(rr.mesh)
+    # the vertices: two of each removed triangle's three are gone, the first stays, the others
+    # keep their order (a T2 renumbers them): the start ids of the final vertices say which
+    ids = rr.vertex_ids
+    assert len(ids) == rr.mesh.n_vertices == mesh.n_vertices - 2 * rr.n_t2
+    if rr.n_t2 == 1:  # (the records name the vertices of the mesh at the time)
+        a, b, cc = rr.t2_events[0]["vertices"]
+        np.testing.assert_array_equal(ids, np.setdiff1d(np.arange(mesh.n_vertices), [b, cc]))
 
 
 def test_without_t2_a_vanishing_cell_is_collapsed_and_named():

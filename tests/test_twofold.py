@@ -326,3 +326,31 @@ def test_a_boundary_corner_is_kept_where_another_cell_reaches_into_its_triangle(
     # without X the same corner may go
     alone = PolygonMesh(V[:7], np.array([0, 5, 9]), np.concatenate(polys[:2]))
     assert 1 in twofold_candidates(alone, 0.35).tolist()
+
+
+def test_the_displacement_field_survives_a_dissolve(tmp_path):
+    """The relaxation names the start-mesh id of every final vertex (``vertex_ids``, stored in
+    the results file), so the exported displacement from the input mesh is there after a
+    dissolve (before: dropped, the vertex counts differ) and points back to the input
+    vertices' images."""
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from _export_helpers import read_vtu, vtk_arrays
+
+    mesh = pm.generate.voronoi(60, seed=3)
+    two = insert_twofold(mesh, int(np.argmax(mesh.edge_lengths())), 0.004)
+    res = pm.compute_moduli(pm.Model.vertex_model(two, 3.5, 1.0), two)
+    assert res.ok and res.relax.counters["twofold_dissolved"] == 1
+    ids = res.relax.vertex_ids
+    assert len(ids) == res.mesh.n_vertices == two.n_vertices - 1
+    np.testing.assert_array_equal(ids, np.arange(two.n_vertices - 1))  # the inserted one went
+    path = tmp_path / "r.h5"
+    pm.write_results(path, res, input_mesh=two)
+    back = pm.read_results(path)
+    np.testing.assert_array_equal(back.relax.vertex_ids, ids)
+    pm.export_vtk(path, tmp_path / "r.vtu")
+    pts, _, _, pd, _, _ = vtk_arrays(read_vtu(tmp_path / "r.vtu"))
+    X0 = pts[:, :2] - pd["displacement"][:, :2]
+    s = np.linalg.solve(two.box.T, (X0 - two.vertices[ids[pd["vertex_id"]]]).T).T
+    np.testing.assert_allclose(s, np.round(s), atol=1e-9)

@@ -213,10 +213,11 @@ def _tile(tile, mesh):
 
 
 def input_displacement(result):
-    """Displacement (V, 2) of every vertex from the input mesh to the relaxed state, or None
-    when the input mesh is unknown or its vertices are not the state's (T2 removals, dissolved
-    two-fold vertices). The image of vertex v at lattice image n moves by this plus
-    n (box_rel − box_in).
+    """Displacement (V, 2) of every vertex from its input vertex to the relaxed state, or None
+    when the input mesh is unknown. After T2 removals or dissolved two-fold vertices the
+    relaxation's ``vertex_ids`` say which input vertex each one is (a T2's kept vertex moves
+    to the triangle's centroid); without them (older files) only equal vertex counts give a
+    field. The image of vertex v at lattice image n moves by this plus n (box_rel − box_in).
 
     Periodic: each relaxed vertex is matched to the image of its input vertex that the box
     change F (box_rel = box_in Fᵀ) carries nearest to it (the minimum image of x_rel − F x_in
@@ -225,17 +226,26 @@ def input_displacement(result):
     m1 = result.mesh
     if m0 is None:
         return None
-    if m0.n_vertices != m1.n_vertices or m0.periodic != m1.periodic:
-        log.info("input mesh has %d vertices, the state %d: no displacement exported",
-                 m0.n_vertices, m1.n_vertices)
+    relax = getattr(result, "relax", None)
+    ids = getattr(relax, "vertex_ids", None)
+    if ids is not None and len(ids) == m1.n_vertices and (
+            len(ids) == 0 or (0 <= int(np.min(ids)) and int(np.max(ids)) < m0.n_vertices)):
+        x0 = m0.vertices[np.asarray(ids, dtype=np.int64)]  # the input vertex of each one
+    elif m0.n_vertices == m1.n_vertices:
+        x0 = m0.vertices
+    else:
+        log.info("input mesh has %d vertices, the state %d and no vertex ids: no displacement "
+                 "exported", m0.n_vertices, m1.n_vertices)
+        return None
+    if m0.periodic != m1.periodic:
         return None
     if not m1.periodic:
-        return m1.vertices - m0.vertices
+        return m1.vertices - x0
     Ft = np.linalg.solve(m0.box, m1.box)  # box_rel = box_in Fᵀ
     # the stored relaxed vertex is the image n of the affinely carried input vertex nearest
     # to it: it came from x_in + n box_in
-    n = np.round(to_fractional(m1.vertices - m0.vertices @ Ft, m1.box))
-    return m1.vertices - m0.vertices - n @ m0.box
+    n = np.round(to_fractional(m1.vertices - x0 @ Ft, m1.box))
+    return m1.vertices - x0 - n @ m0.box
 
 
 def uniform_p0_r(result):

@@ -21,7 +21,7 @@ Layout::
                       residual (3,), tau, meta, check, solve_iterations (JSON);
                       /diagnostics/timings attrs: stage → seconds
     /relax            the relaxation's diagnostics (attrs; events and history as JSON;
-                      t2_cells, cell_ids, collapsed_cells), when the result was relaxed
+                      t2_cells, cell_ids, vertex_ids, collapsed_cells), when relaxed
 
 Attributes that are unknown (None) are omitted, never written as a sentinel; non-finite
 floats are omitted too and read back as NaN.
@@ -308,7 +308,7 @@ _RELAX_SCALARS = ("energy", "max_force", "status", "message", "n_iter", "n_fire"
                   "force_tol", "stress_tol", "solver")
 #: RelaxResult lists stored as JSON attributes
 _RELAX_JSON = ("escapes", "t1_events", "t2_events", "history")
-_RELAX_ARRAYS = ("t2_cells", "cell_ids", "collapsed_cells")
+_RELAX_ARRAYS = ("t2_cells", "cell_ids", "vertex_ids", "collapsed_cells")
 
 
 def _write_relax(g, rres):

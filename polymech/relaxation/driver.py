@@ -430,7 +430,8 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         n_negative_start=ctx.n_neg_start, n_t1=ctx.tlog.n_t1, n_t2=ctx.tlog.n_t2,
         t1_events=ctx.tlog.t1, t2_events=ctx.tlog.t2,
         t2_cells=np.asarray([r["cell"] for r in ctx.tlog.t2], dtype=np.int64),
-        cell_ids=state.cell_ids, collapsed_cells=state.cell_ids[coll], min_edge=min_edge,
+        cell_ids=state.cell_ids, vertex_ids=state.vertex_ids,
+        collapsed_cells=state.cell_ids[coll], min_edge=min_edge,
         force_tol=ctx.ftol, stress_tol=ctx.stol, history=ctx.history, timings=ctx.timings,
         counters=counters, linear=stab, solver=ctx.fz.backend,
     )

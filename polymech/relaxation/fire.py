@@ -151,7 +151,7 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     t_phase = time.perf_counter()
     box_modes = state.modes
     cell_ids = state.cell_ids
-    state = State(state.model, state.mesh, False, cell_ids)
+    state = State(state.model, state.mesh, False, cell_ids, state.vertex_ids)
     dt_max, dt = DT_MAX, 0.1 * DT_MAX
     dt_min = 0.02 * dt
     alpha, n_pos = ALPHA0, 0
@@ -283,5 +283,6 @@ def fire(state, ctx, budget, handover=True) -> Outcome:
     if out is None:
         out = Outcome("budget", state, ev)
     ctx.timings["fire"] += time.perf_counter() - t_phase
-    out.state = State(out.state.model, out.state.mesh, ctx.opts.box, out.state.cell_ids)
+    out.state = State(out.state.model, out.state.mesh, ctx.opts.box, out.state.cell_ids,
+                      out.state.vertex_ids)
     return out

@@ -45,6 +45,9 @@ class RelaxResult:
         Ids (in the start mesh) of the cells removed by T2.
     cell_ids : ndarray (C_final,)
         Id in the start mesh of every final cell.
+    vertex_ids : ndarray (V_final,)
+        Id in the start mesh of every final vertex (T2s and dissolved two-fold vertices remove
+        vertices; a T2 keeps the first of its triangle's three).
     collapsed_cells : ndarray
     min_edge : float
         Shortest edge of the final state.
@@ -90,6 +93,7 @@ class RelaxResult:
     t2_events: list = field(default_factory=list)
     t2_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     cell_ids: np.ndarray | None = None
+    vertex_ids: np.ndarray | None = None
     collapsed_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     min_edge: float = float("nan")
     force_tol: float = float("nan")

@@ -71,9 +71,12 @@ class State:
     box : bool or (bool, bool, bool)
     cell_ids : int array (C,), optional
         Id in the start mesh of every cell (T2 removes cells).
+    vertex_ids : int array (V,), optional
+        Id in the start mesh of every vertex (T2 and dissolved two-fold vertices remove
+        vertices; T1 keeps them).
     """
 
-    def __init__(self, model, mesh, box, cell_ids=None):
+    def __init__(self, model, mesh, box, cell_ids=None, vertex_ids=None):
         self.model = model
         self.mesh = mesh
         flags = box_flags(box)
@@ -83,6 +86,7 @@ class State:
         self.nv = mesh.n_vertices
         self.fixed = np.array([0, 1])  # vertex 0 pinned
         self.cell_ids = np.arange(mesh.n_cells) if cell_ids is None else cell_ids
+        self.vertex_ids = np.arange(mesh.n_vertices) if vertex_ids is None else vertex_ids
 
     @property
     def assembler(self):

@@ -181,6 +181,7 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
     a new :class:`State` with the model rebound, or None when nothing changed."""
     t0 = time.perf_counter()
     mesh, model, cell_ids = state.mesh, state.model, state.cell_ids
+    vertex_ids = state.vertex_ids
     changed = False
     if opts.t2:
         mesh, model, changed = _squeeze(mesh, model, opts, tlog, cell_ids)
@@ -191,6 +192,9 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
                 for r in recs:
                     r["cell"] = int(cell_ids[r["cell"]])
                 tlog.t2.extend(recs)
+                gone = np.zeros(mesh.n_vertices, dtype=bool)  # each T2 keeps its first vertex
+                gone[[v for r in recs for v in r["vertices"][1:]]] = True
+                vertex_ids = vertex_ids[~gone]
                 model = model.rebind(new_mesh, cell_map=cmap)
                 cell_ids = cell_ids[cmap >= 0]
                 mesh = new_mesh
@@ -207,6 +211,7 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
             tlog.twofold.extend(recs)
             kept = np.ones(mesh.n_vertices, dtype=bool)
             kept[two] = False
+            vertex_ids = vertex_ids[kept]
             model = model.rebind(new_mesh, vertex_map=np.where(kept, np.cumsum(kept) - 1, -1))
             mesh = new_mesh
             changed = True
@@ -233,4 +238,4 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
     timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
     if not changed:
         return None
-    return State(model, mesh, state.box, cell_ids)
+    return State(model, mesh, state.box, cell_ids, vertex_ids)
