@@ -51,36 +51,44 @@ def _shuffled(mesh, seed):
     return pm.PolygonMesh.from_corners(Y[pos], offsets, box=mesh.box, tol=1e-7)
 
 
-def _time(mesh, repeat):
+def _assembler(mesh, mixed=False):
+    """The vertex model's assembler on ``mesh`` with its pattern built, and the corners."""
     import polymech as pm
 
     asm = pm.Model.vertex_model(mesh, 3.5, 1.0).assembler
     Y = mesh.corner_positions()
-    asm.evaluate(Y, order=2, mixed=False)
+    asm.evaluate(Y, order=2, mixed=mixed)
+    return asm, Y
+
+
+def _time(mesh, repeat):
+    asm, Y = _assembler(mesh)
     eg = _median(lambda: asm.evaluate(Y, order=1, mixed=False), repeat)
     h = _median(lambda: asm.evaluate(Y, order=2, mixed=False), repeat)
     return eg, h
 
 
 def _mixed(mesh, repeat):
-    """(H ms, H + mixed ms, diagonal ms, h G X from the factors ms, from dense blocks ms)."""
-    import polymech as pm
+    """(H ms, H + mixed ms, diagonal ms, h G X from the factors ms, from dense blocks ms,
+    local diagonals from the factors ms, from packed blocks ms)."""
     from polymech.assembly import _strain_columns
+    from polymech.energy.base import packed_layout
     from polymech.geometry import gather
 
-    asm = pm.Model.vertex_model(mesh, 3.5, 1.0).assembler
-    Y = mesh.corner_positions()
-    asm.evaluate(Y, order=2, mixed=True)
+    asm, Y = _assembler(mesh, mixed=True)
     h = _median(lambda: asm.evaluate(Y, order=2, mixed=False), repeat)
     hm = _median(lambda: asm.evaluate(Y, order=2, mixed=True), repeat)
     dg = _median(lambda: asm.diagonal(Y, mixed=False), repeat)
+    chunks = [(s, lo, hi) for s in asm.sets for lo, hi in s.chunks()]
+
+    def local(s, lo, hi):
+        return asm._local(s, gather(Y, s.pos[lo:hi]), s.ids[lo:hi], 2)
+
     blocks = []
-    for s in asm.sets:
-        for lo, hi in s.chunks():
-            Yb = gather(Y, s.pos[lo:hi])
-            loc = asm._local(s, Yb, s.ids[lo:hi], 2)
-            loc.assemble()
-            blocks.append((loc, _strain_columns(Yb)))
+    for s, lo, hi in chunks:
+        loc = local(s, lo, hi)
+        loc.assemble()
+        blocks.append((loc, _strain_columns(gather(Y, s.pos[lo:hi]))))
 
     def factors():
         for loc, V in blocks:
@@ -91,18 +99,13 @@ def _mixed(mesh, repeat):
             dX = np.ascontiguousarray(V.transpose(2, 0, 1))  # (n, 2m, 3)
             np.matmul(np.ascontiguousarray(np.moveaxis(loc.full(), -1, 0)), dX)
 
-    from polymech.energy.base import packed_layout
-
-    chunks = [(s, lo, hi) for s in asm.sets for lo, hi in s.chunks()]
-
     def diag_packed():  # as before: the packed blocks, their diagonal rows
         for s, lo, hi in chunks:
-            loc = asm._local(s, gather(Y, s.pos[lo:hi]), s.ids[lo:hi], 2)
-            loc.assemble()[packed_layout(s.m).off]
+            local(s, lo, hi).assemble()[packed_layout(s.m).off]
 
     def diag_factors():  # the library: Local.diagonal
         for s, lo, hi in chunks:
-            asm._local(s, gather(Y, s.pos[lo:hi]), s.ids[lo:hi], 2).diagonal()
+            local(s, lo, hi).diagonal()
 
     return (h, hm, dg, _median(factors, repeat), _median(dense, repeat),
             _median(diag_factors, repeat), _median(diag_packed, repeat))

@@ -37,7 +37,7 @@ def insert_twofold(mesh, edge, t):
 
 
 def _edge_degree(mesh):
-    return np.bincount(mesh.topology.edges.verts.ravel(), minlength=mesh.n_vertices)
+    return mesh.topology.edge_degree
 
 
 def _patch():

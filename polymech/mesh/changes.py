@@ -457,7 +457,7 @@ def twofold_candidates(mesh: PolygonMesh, threshold, limit=None) -> np.ndarray:
     topo = mesh.topology
     e = topo.edges
     ends = e.verts[short]
-    ndeg = _edge_degree(topo, mesh.n_vertices)
+    ndeg = topo.edge_degree
     hit = (ndeg[ends] == 2).any(axis=1)
     if not hit.any():
         return np.zeros(0, dtype=int)
@@ -490,18 +490,17 @@ def twofold_candidates(mesh: PolygonMesh, threshold, limit=None) -> np.ndarray:
     return np.array(out, dtype=int)
 
 
-def _edge_degree(topo, n_vertices) -> np.ndarray:
-    """Edges at each vertex, (V,)."""
-    return np.bincount(topo.edges.verts.ravel(), minlength=n_vertices)
+def _corner_step(mesh, p, d) -> int:
+    """The CSR position ``d`` corners after corner ``p`` in its cell (cyclic)."""
+    c = int(mesh.topology.cell_of_corner[p])
+    lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
+    return lo + (int(p) - lo + d) % (hi - lo)
 
 
 def _corner_neighbours(mesh, p) -> tuple[int, int]:
     """The vertices before and after CSR corner ``p`` in its cell."""
-    c = int(mesh.topology.cell_of_corner[p])
-    lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
-    q = int(p) - lo
-    k = hi - lo
-    return int(mesh.indices[lo + (q - 1) % k]), int(mesh.indices[lo + (q + 1) % k])
+    return (int(mesh.indices[_corner_step(mesh, p, -1)]),
+            int(mesh.indices[_corner_step(mesh, p, 1)]))
 
 
 def _stays_valid(mesh, Y, cells, drop, v, nb) -> bool:
@@ -578,7 +577,7 @@ def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
         return mesh, []
     topo = mesh.topology
     V = mesh.n_vertices
-    ndeg = _edge_degree(topo, V)
+    ndeg = topo.edge_degree
     if (ndeg[vertices] != 2).any():
         v = int(vertices[ndeg[vertices] != 2][0])
         raise MeshError(f"vertex {v} has {int(ndeg[v])} edges: only a two-fold vertex can be "
@@ -599,8 +598,8 @@ def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
     for v in vertices.tolist():
         pos = corner[off[v]:off[v + 1]]
         cs = [int(c) for c in cell[pos]]
-        at = np.unique(np.concatenate([e.side[pos], e.side[[_prev_corner(mesh, p)
-                                                                for p in pos]]]))
+        at = np.unique(np.concatenate([e.side[pos],
+                                       e.side[[_corner_step(mesh, p, -1) for p in pos]]]))
         records.append({"vertex": v, "cells": tuple(cs + [-1] * (2 - len(cs))),
                         "position": tuple(float(x) for x in mesh.vertices[v]),
                         "length": float(L[at].min())})
@@ -610,13 +609,6 @@ def dissolve_twofold(mesh: PolygonMesh, vertices) -> tuple[PolygonMesh, list]:
                       mesh.images[keep_corner] if mesh.periodic else None, mesh.box,
                       dict(mesh.cell_data))
     return new, records
-
-
-def _prev_corner(mesh, p) -> int:
-    """The CSR position of the corner before ``p`` in its cell."""
-    c = int(mesh.topology.cell_of_corner[p])
-    lo, hi = int(mesh.offsets[c]), int(mesh.offsets[c + 1])
-    return lo + (int(p) - lo - 1) % (hi - lo)
 
 
 def t2_candidates(mesh: PolygonMesh, area_threshold, edge_threshold=0.0,

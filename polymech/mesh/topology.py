@@ -245,6 +245,12 @@ class Topology:
         return off, self.cell_of_corner[order]
 
     @cached_property
+    def edge_degree(self) -> np.ndarray:
+        """Number of edges at each vertex, (V,): its corners, plus one on an open boundary (a
+        two-fold vertex has two)."""
+        return np.bincount(self.edges.verts.ravel(), minlength=self.n_vertices)
+
+    @cached_property
     def vertex_degree(self) -> np.ndarray:
         """Number of cell corners at each vertex (its valence in a tiling), (V,)."""
         return np.bincount(self.indices, minlength=self.n_vertices)

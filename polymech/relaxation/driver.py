@@ -337,9 +337,8 @@ def _no_change_hint(opts, mesh, k) -> str:
     if not opts.t1:
         return ("; T1 transitions are off (t1=False), and with them the dissolving of "
                 "two-fold vertices")
-    e = mesh.topology.edges
-    ndeg = np.bincount(e.verts.ravel(), minlength=mesh.n_vertices)
-    if (ndeg[e.verts[k]] == 2).any():
+    topo = mesh.topology
+    if (topo.edge_degree[topo.edges.verts[k]] == 2).any():
         return ("; its two-fold end could not be dissolved (a cell there would keep fewer than "
                 "three corners or stop being a simple counter-clockwise polygon, the side "
                 "replacing it would cut a neighbour, or one cell lies on both sides of it)")
