@@ -166,3 +166,28 @@ def test_a_mesh_far_from_unit_area_is_noted_and_unit_area_rescales_it(tmp_path, 
     main(["moduli", str(tmp_path / "small.vtu"), *args])
     assert "0.01 x the model's A0 (1): its cells swell" in json.loads(capsys.readouterr().out)[
         "message"]
+
+
+def test_a_mesh_with_fourfold_vertices_is_split_unless_kept(tmp_path, capsys):
+    """A square lattice from a file (every vertex four-fold): `moduli` splits them and says
+    so; --keep-vertices keeps them (the moduli of the frozen-junction tissue)."""
+    import polymech as pm
+    from polymech.mesh import PolygonMesh
+
+    n = 6
+    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float)
+             for i in range(n) for j in range(n)]
+    mesh = PolygonMesh.from_polygons(polys, box=np.array([[n, 0.0], [0.0, n]]))
+    rng = np.random.default_rng(3)
+    mesh = mesh.with_geometry(mesh.vertices + 0.02 * rng.standard_normal(mesh.vertices.shape))
+    pm.io.write_mesh(mesh, tmp_path / "squares.vtu")
+    args = ["moduli", str(tmp_path / "squares.vtu"), "--p0", "3.6", "--r", "1", "--json", "-q"]
+    assert main(args + ["-o", str(tmp_path / "split.h5")]) == 0
+    split = json.loads(capsys.readouterr().out)
+    assert "36 vertex split(s) of vertices where four or more cells met" in split["message"]
+    res = pm.io.read_results(tmp_path / "split.h5")
+    assert res.relax.counters["vertices_split"] == 36
+    assert main(args + ["--keep-vertices"]) == 0
+    kept = json.loads(capsys.readouterr().out)
+    assert "split" not in kept["message"]
+    assert kept["relaxed"]["G"] != pytest.approx(split["relaxed"]["G"], rel=1e-3)

@@ -34,6 +34,9 @@ def add_parser(sub):
                    default=tol.T1_THRESHOLD,
                    help=f"swap edges shorter than this x the mean edge length (default "
                         f"{tol.T1_THRESHOLD:g})")
+    m.add_argument("--keep-vertices", action="store_true",
+                   help="keep vertices of four or more cells as they are (default: split where "
+                        "a split lowers the energy)")
     m.add_argument("--no-t2", action="store_true",
                    help="never remove a collapsing triangle (T2); report 'collapsed' instead")
     m.add_argument("--check", action="store_true",
@@ -74,6 +77,7 @@ def run(args, argv):
     model = build_model(args, mesh)
     ropt = RelaxOptions(force_tol=args.force_tol, t1=not args.no_t1,
                         t1_threshold=args.t1_threshold, t2=not args.no_t2,
+                        split_vertices=not args.keep_vertices,
                         progress=None if args.quiet else RelaxProgress())
     if args.max_iter is not None:
         ropt.max_iter = args.max_iter

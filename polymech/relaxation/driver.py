@@ -28,6 +28,7 @@ import numpy as np
 from .. import linalg
 from .. import geometry as geo
 from ..errors import MeshError, ParameterError
+from ..mesh import splits
 from ..mesh.changes import t1_candidates
 from ..mesh.validate import check_simple
 from ..status import Status
@@ -169,7 +170,16 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             status = Status.NOT_CONVERGED
             message = "Newton stalled (no acceptable step) and the FIRE fallback did not help"
             break
-        # converged: is it a minimum?
+        # converged: is it a minimum, also against splitting a higher-order vertex (a mesh
+        # from elsewhere)? Decided here, at force balance, where the energy change of a split
+        # is its own: split at an unbalanced start, a vertex that is stable at balance had its
+        # new edge shrink and swap back and forth (1000 T1s on a 100-cell tissue)
+        if opts.t1 and opts.split_vertices and len(splits.higher_order_vertices(state.mesh)):
+            split = topology.resolve_vertices(state, opts, ctx.tlog, ctx.timings)
+            if split is not None:
+                state = split
+                ctx.set_tolerances(state.model, state.mesh)
+                continue
         if not opts.escape_saddles:
             status = Status.OK
             break
@@ -405,6 +415,16 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
                           for a, b in (r["cells"] for r in tw[:5]))
         notes.append(f"{len(tw)} two-fold vertex(es) dissolved where an edge at one fell below "
                      f"the T1 threshold (between cells {where}{', ...' if len(tw) > 5 else ''})")
+    if ctx.tlog.splits:
+        sp = ctx.tlog.splits
+        where = ", ".join("|".join(map(str, r["pair"])) for r in sp[:5])
+        notes.append(f"{len(sp)} vertex split(s) of vertices where four or more cells met (the "
+                     f"new edge between cells {where}{', ...' if len(sp) > 5 else ''})")
+    if ctx.tlog.kept:
+        kept = list(ctx.tlog.kept.values())
+        where = "; ".join(",".join(map(str, r)) for r in kept[:3])
+        notes.append(f"{len(kept)} vertex(es) of four or more cells kept: no split lowers the "
+                     f"energy there (cells {where}{'; ...' if len(kept) > 3 else ''})")
     if ctx.tlog.n_t2:
         cells = [r["cell"] for r in ctx.tlog.t2]
         notes.append(f"{len(cells)} collapsing triangle(s) removed by T2 (cells "
@@ -421,6 +441,10 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
                     newton_iterations=ctx.n_newton)
     if ctx.tlog.twofold:
         counters["twofold_dissolved"] = len(ctx.tlog.twofold)
+    if ctx.tlog.splits:
+        counters["vertices_split"] = len(ctx.tlog.splits)
+    if ctx.tlog.kept:
+        counters["vertices_kept"] = len(ctx.tlog.kept)
     return RelaxResult(
         mesh=mesh, model=state.model, energy=float(ev.energy), max_force=maxf,
         stress=None if stress is None else np.asarray(stress, dtype=float), status=status,

@@ -73,6 +73,11 @@ class RelaxOptions:
         to nothing is cell extrusion, the standard vertex-model event, and without it the
         relaxation of a disordered tissue cannot finish; every removal is counted, its cell
         id reported. With ``False`` such a state ends ``collapsed``, naming the cell.
+    split_vertices : bool
+        With ``t1``: split a vertex of four or more edges (interior; a mesh from another tool,
+        a rosette) where a split lowers the energy — whenever Newton converges (at force
+        balance, where a split's energy change is its own), before the stability check (:func:`~polymech.relaxation.topology.\
+resolve_vertices`); ``False`` keeps them as they are (no T1 takes an edge at them).
     t2_area : float
         T2 threshold: triangle area below this × the mean cell area (or an edge below the T1
         threshold while the area is below a tenth of the mean).
@@ -102,6 +107,7 @@ class RelaxOptions:
     t1_new_length: float = tol.T1_NEW_LENGTH
     max_t1: int | None = None
     t2: bool = True
+    split_vertices: bool = True
     t2_area: float = tol.T2_AREA
     progress: Callable | None = None
 

@@ -1,6 +1,8 @@
 """Topology changes during a relaxation: T2 removal of collapsing triangles, then the
 dissolving of two-fold vertices at short edges (which no T1 can take), then T1 swaps of short
-edges, batched (every candidate of one check at once) and rebound to the model.
+edges, batched (every candidate of one check at once) and rebound to the model; and, at
+convergence, the splitting of higher-order vertices where a split lowers the
+energy (:func:`resolve_vertices`).
 
 A quadruple of cells swapped back and forth gets a longer new edge each time (× 2, the
 hysteresis), so that a swap cannot ping-pong forever.
@@ -13,7 +15,7 @@ import time
 
 import numpy as np
 
-from ..mesh import changes
+from ..mesh import changes, splits
 from .state import State
 
 log = logging.getLogger(__name__)
@@ -30,6 +32,8 @@ class TopologyLog:
         self.t1 = []
         self.t2 = []
         self.twofold = []
+        self.splits = []
+        self.kept = {}  # higher-order vertex (current id) → its ring cells (start ids), stable
         self.swap_count = {}
 
     @property
@@ -44,8 +48,9 @@ class TopologyLog:
 
     @property
     def n_changes(self):
-        """Topology changes of every kind so far (T1, T2, dissolved two-fold vertices)."""
-        return len(self.t1) + len(self.t2) + len(self.twofold)
+        """Topology changes of every kind so far (T1, T2, dissolved two-fold vertices, split
+        higher-order vertices)."""
+        return len(self.t1) + len(self.t2) + len(self.twofold) + len(self.splits)
 
 
 def t1_threshold(mesh, opts) -> float:
@@ -235,6 +240,92 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
                 mesh = new_mesh
                 changed = True
                 log.info("%d T1 transition(s) (total %d)", len(recs), tlog.n_t1)
+    timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
+    if not changed:
+        return None
+    return State(model, mesh, state.box, cell_ids, vertex_ids)
+
+
+#: a split is taken when it lowers the energy of the cells around the vertex by more than this
+#: × their energy (rounding of the comparison)
+SPLIT_RTOL = 1e-10
+#: rounds of :func:`resolve_vertices` at most (a d-fold vertex needs d − 3 splits; vertices
+#: sharing a cell are decided in different rounds)
+SPLIT_ROUNDS = 50
+
+
+def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | None:
+    """Split the higher-order vertices (four or more edges, interior;
+    :mod:`polymech.mesh.splits`) where a split lowers the energy, each the split that lowers
+    it most; a new :class:`State` with the model rebound, or None when nothing changed.
+
+    Every split of every candidate is tried with the new edge of a T1 (``t1_new_length`` ×
+    the threshold) and the energy of the cells around the vertex compared with theirs before
+    (the other vertices and the box where they are: at a force-balanced state the first-order
+    change is the split's own). Vertices sharing no cell are decided together (one mesh and
+    one rebound model per split index), the others in later rounds, and a vertex left over
+    by a split (a five-fold one leaves a four-fold one) in the next. A vertex that no split
+    lowers is kept (``tlog.kept``: stable, as a four-fold vertex can be in the vertex model)
+    and tried again at the next call."""
+    t0 = time.perf_counter()
+    mesh, model, cell_ids, vertex_ids = state.mesh, state.model, state.cell_ids, state.vertex_ids
+    length = opts.t1_new_length * t1_threshold(mesh, opts)
+    changed, decided = False, set()
+    tlog.kept = {}
+    for _ in range(SPLIT_ROUNDS):
+        cand = [v for v in splits.higher_order_vertices(mesh).tolist() if v not in decided]
+        if not cand:
+            break
+        off, vcells = mesh.topology.vertex_cells
+        used = np.zeros(mesh.n_cells, dtype=bool)
+        batch = []
+        for v in cand:  # vertices sharing no cell (their rings do not overlap)
+            ring = vcells[off[v]:off[v + 1]]
+            if not used[ring].any():
+                used[ring] = True
+                batch.append(v)
+        rings = {v: vcells[off[v]:off[v + 1]] for v in batch}
+        cells = np.concatenate([rings[v] for v in batch])
+        e_old = model.assembler.cell_energies(mesh.corner_positions(), cells)
+        before = {v: float(e_old[rings[v]].sum()) for v in batch}
+        best = {}  # v → (ΔE, (v, i, j))
+        n_opt = max(len(splits.split_options(len(rings[v]))) for v in batch)
+        for o in range(n_opt):
+            tried = [(v, *splits.split_options(len(rings[v]))[o]) for v in batch
+                     if o < len(splits.split_options(len(rings[v])))]
+            new_mesh, recs = splits.split_vertices(mesh, tried, length)
+            new_model = model.rebind(new_mesh, vertex_map=np.arange(mesh.n_vertices))
+            e_new = new_model.assembler.cell_energies(new_mesh.corner_positions(), cells)
+            for t, r in zip(tried, recs):
+                v = t[0]
+                if not r["valid"]:
+                    continue
+                dE = float(e_new[rings[v]].sum()) - before[v]
+                if v not in best or dE < best[v][0]:
+                    best[v] = (dE, t)
+        take = []
+        for v in batch:
+            decided.add(v)
+            dE = best.get(v, (np.inf,))[0]
+            if dE < -SPLIT_RTOL * max(abs(before[v]), 1e-300):
+                take.append((v, best[v][1], dE))
+            else:
+                tlog.kept[v] = tuple(int(cell_ids[c]) for c in rings[v])
+        if not take:
+            continue
+        new_mesh, recs = splits.split_vertices(mesh, [t for _, t, _ in take], length)
+        for r, (_, _, dE) in zip(recs, take):
+            r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
+            r["pair"] = tuple(int(cell_ids[c]) for c in r["pair"])
+            r["energy_change"] = dE
+            del r["valid"]
+        tlog.splits.extend(recs)
+        vertex_ids = np.concatenate([vertex_ids, vertex_ids[[v for v, _, _ in take]]])
+        model = model.rebind(new_mesh, vertex_map=np.arange(mesh.n_vertices))
+        mesh = new_mesh
+        changed = True
+        decided.difference_update(v for v, _, _ in take)  # a d-fold one may split again
+        log.info("%d higher-order vertex(es) split (total %d)", len(recs), len(tlog.splits))
     timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
     if not changed:
         return None

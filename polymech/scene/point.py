@@ -160,7 +160,8 @@ def _run_point(scene, index, values, start=None):
     rres = None
     state = mesh
     if r["enabled"]:
-        ropt = RelaxOptions(box=r["box"], t1=r["t1"], t2=r["t2"], force_tol=r["force_tol"],
+        ropt = RelaxOptions(box=r["box"], t1=r["t1"], t2=r["t2"],
+                            split_vertices=r.get("split_vertices", True), force_tol=r["force_tol"],
                             max_iter=r["max_iter"], first_order=r["first_order"],
                             t1_threshold=r["t1_threshold"],
                             solver=c["solver"] if c["solver"] not in ("minres", "cg")

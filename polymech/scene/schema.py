@@ -218,11 +218,12 @@ def _energy(t):
 
 def _relax(t):
     _keys("relax", t, {"enabled", "box", "t1", "t2", "force_tol", "max_iter", "first_order",
-                       "t1_threshold"})
+                       "t1_threshold", "split_vertices"})
     return {"enabled": _bool("relax", "enabled", t.get("enabled", True)),
             "box": _bool("relax", "box", t.get("box", True)),
             "t1": _bool("relax", "t1", t.get("t1", True)),
             "t2": _bool("relax", "t2", t.get("t2", True)),
+            "split_vertices": _bool("relax", "split_vertices", t.get("split_vertices", True)),
             "force_tol": _num("relax", "force_tol", t.get("force_tol", 1e-10), low=0,
                               low_open=True),
             "max_iter": _num("relax", "max_iter", t.get("max_iter", 1000), low=1, integer=True),
