@@ -463,3 +463,25 @@ def test_cli_unrelaxed_state_exits_3(tmp_path, capsys):
     assert rc == 3
     cap = capsys.readouterr()
     assert "not_converged" in cap.err and "crossover" in cap.out
+
+
+def test_per_vertex_friction_follows_its_vertices_through_the_relaxation():
+    """rheology(relax=True) with ζ per input vertex: the relaxation changes the vertices (here
+    a square lattice's four-fold vertices are split, 36 -> 72), and each relaxed vertex takes
+    its input vertex's ζ (before: a shape error)."""
+    from polymech.mesh import PolygonMesh
+
+    n = 6
+    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float)
+             for i in range(n) for j in range(n)]
+    mesh = PolygonMesh.from_polygons(polys, box=np.array([[n, 0.0], [0.0, n]]))
+    rng = np.random.default_rng(5)
+    mesh = mesh.with_geometry(mesh.vertices + 0.02 * rng.standard_normal(mesh.vertices.shape))
+    model = pm.Model.vertex_model(mesh, 3.6, 1.0)
+    zeta = rng.uniform(0.5, 2.0, mesh.n_vertices)
+    res = pm.rheology(model, mesh, OMEGA, friction=zeta, relax=True, method="exact")
+    rr = pm.relax(model, mesh)
+    assert rr.mesh.n_vertices == 2 * mesh.n_vertices
+    ref = pm.rheology(rr.model, rr.mesh, OMEGA, friction=zeta[rr.vertex_ids], method="exact")
+    assert res.status == pm.Status.OK
+    np.testing.assert_allclose(res.C, ref.C, rtol=1e-9, atol=1e-12)

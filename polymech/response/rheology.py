@@ -394,7 +394,9 @@ def rheology(model, mesh, omega, friction=1.0, *, method="fast", tol=RHEOLOGY_TO
     omega : float or array_like (m,)
         Frequencies > 0, in units of K A0 / ζ.
     friction : float or ndarray (V,)
-        ζ per vertex (> 0).
+        ζ per vertex (> 0), of ``mesh``'s vertices (with ``relax``, of the input mesh's: each
+        relaxed vertex takes its input vertex's ζ, ``RelaxResult.vertex_ids``, through T2s,
+        dissolved two-fold vertices and split higher-order ones).
     method : {"fast", "exact"}
     tol : float
         Fast route: target relative error ‖ΔC*‖_F/‖C*‖_F (estimated) at every ω.
@@ -437,9 +439,12 @@ def rheology(model, mesh, omega, friction=1.0, *, method="fast", tol=RHEOLOGY_TO
         from .pipeline import relax_options_for
         from ..relaxation import relax as _relax
 
+        friction = check_friction(friction, mesh.n_vertices)  # one per vertex of the input
         rres = _relax(model, mesh, relax_options_for(relax_options, None, solver))
         timings["relax"] = rres.timings.get("total", 0.0)
         mesh, model, reuse = rres.mesh, rres.model, rres.linear
+        if np.ndim(friction):  # follows its vertex through T2s, dissolves and splits
+            friction = friction[rres.vertex_ids]
     friction = check_friction(friction, mesh.n_vertices)
     backend = linalg.resolve_backend(solver)
     exact_backend = exact_solver(solver) if method == "exact" else None
