@@ -106,8 +106,9 @@ class Model:
         carry over (cells keep their ids) and per-edge ones are remapped by the pair of
         vertices and the pair of cells of an edge (:meth:`polymech.energy.LineTension.remap`);
         after T2 removals ``cell_map`` (new id of every old cell, −1 for a removed one) drops
-        the removed cells' parameters; after two-fold vertices were dissolved ``vertex_map``
-        (new id of every old vertex, −1 for a removed one) keeps the edges' identities."""
+        the removed cells' parameters; where vertices were renumbered (T2, dissolved two-fold
+        vertices, split higher-order ones) ``vertex_map`` (new id of every old vertex, −1 for
+        a removed one) keeps the edges' identities."""
         terms = [t.remap(self.topology, mesh.topology, cell_map, vertex_map)
                  for t in self.terms]
         return Model(mesh, terms, self.meta)

@@ -136,3 +136,52 @@ def test_without_t2_a_vanishing_cell_is_collapsed_and_named():
     assert rr.status == "collapsed"
     assert str(c) in rr.message and c in rr.collapsed_cells.tolist()
     assert rr.n_t2 == 0
+
+
+def test_per_edge_tension_stays_with_its_edge_through_a_t2():
+    """A T2 keeps every surviving edge's own Λ: the edges out of the removed triangle (their end
+    now the merged vertex) and the two halves of a chain between the same two cells elsewhere
+    (a segmentation's chain point; before, the T2 rebind gave both the first half's Λ)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_twofold import insert_twofold
+
+    mesh = pm.generate.voronoi(80, seed=2)
+    tri = int(np.flatnonzero(mesh.topology.sides == 3)[0])  # (this tissue has a triangle)
+    # a chain point on an edge far from the triangle
+    e = mesh.topology.edges
+    far = np.flatnonzero(~np.isin(e.cells, [tri]).any(axis=1) & (e.cells[:, 1] >= 0))
+    mesh = insert_twofold(mesh, int(far[0]), 0.4)
+    lo, hi = mesh.offsets[tri], mesh.offsets[tri + 1]
+    Y = mesh.corner_positions()[lo:hi]
+    cen = Y.mean(axis=0)
+    verts = mesh.vertices.copy()
+    verts[mesh.indices[lo:hi]] += (cen + 0.01 * (Y - cen)) - Y  # the triangle shrunk 100 x
+    mesh = mesh.with_geometry(verts)
+    e = mesh.topology.edges
+    lam = np.random.default_rng(0).uniform(0.05, 0.15, e.n)
+    model = pm.Model(mesh, [pm.energy.AreaElasticity(1.0, 1.0), pm.energy.LineTension(lam)])
+    opts = RelaxOptions(t1=False)
+    state = State(model, mesh, True)
+    log = topology.TopologyLog()
+    new = topology.apply(state, opts, log, {})
+    assert new is not None and log.n_t2 == 1
+    a, b, c = log.t2[0]["vertices"]
+    merged = {b: a, c: a}
+    keep = np.ones(mesh.n_vertices, dtype=bool)
+    keep[[b, c]] = False
+    vid = np.cumsum(keep) - 1
+    old = {}
+    for k in range(e.n):
+        if tri in e.cells[k]:
+            continue
+        u, w = (merged.get(int(x), int(x)) for x in e.verts[k])
+        old[(min(vid[u], vid[w]), max(vid[u], vid[w]))] = lam[k]
+    ne = new.mesh.topology.edges
+    got = new.model.term("tension").Lambda
+    assert ne.n == len(old)
+    for k in range(ne.n):
+        u, w = sorted(int(x) for x in ne.verts[k])
+        assert got[k] == old[(u, w)]

@@ -37,12 +37,14 @@ class LineTension(EnergyTerm):
 
     def remap(self, old_topology, new_topology, cell_map=None, vertex_map=None):
         """Per-edge tensions on a new topology. An edge that is still there — the same pair
-        of vertices (through ``vertex_map`` where two-fold vertices were dissolved; the same
-        ids after T1 swaps) between the same pair of cells (through ``cell_map`` after T2) —
-        keeps its tension. A new edge between two cells that lost edges takes the mean of
-        those (the two halves of a dissolved vertex's chain become one edge); otherwise, where
-        the vertex ids are not comparable (after T2), the first old edge of its pair of cells;
-        an edge between cells that never met (made by T1) the mean tension of the edges that
+        of vertices (through ``vertex_map`` where vertices were renumbered: a T2's merged
+        vertices, dissolved two-fold ones, split higher-order ones; the same ids after T1
+        swaps) between the same pair of cells (through ``cell_map`` after T2) — keeps its
+        tension. A new edge between two cells that lost edges takes the mean of those (the two
+        halves of a dissolved vertex's chain become one edge, an edge whose end a split moved
+        keeps its value); otherwise, where the vertex ids are not comparable (a renumbering
+        without ``vertex_map``), the first old edge of its pair of cells; an edge between
+        cells that never met (made by T1 or a split) the mean tension of the edges that
         disappeared (of all edges if none did)."""
         lam = np.asarray(self.Lambda, dtype=float)
         if np.all(lam == lam[0]):

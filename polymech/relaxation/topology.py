@@ -200,7 +200,10 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
                 gone = np.zeros(mesh.n_vertices, dtype=bool)  # each T2 keeps its first vertex
                 gone[[v for r in recs for v in r["vertices"][1:]]] = True
                 vertex_ids = vertex_ids[~gone]
-                model = model.rebind(new_mesh, cell_map=cmap)
+                vmap = np.cumsum(~gone) - 1  # new id of every old vertex; a merged one: its
+                for r in recs:  # triangle's first (the three edges out of it keep their Λ)
+                    vmap[list(r["vertices"][1:])] = vmap[r["vertices"][0]]
+                model = model.rebind(new_mesh, cell_map=cmap, vertex_map=vmap)
                 cell_ids = cell_ids[cmap >= 0]
                 mesh = new_mesh
                 changed = True
