@@ -307,7 +307,8 @@ _RELAX_SCALARS = ("energy", "max_force", "status", "message", "n_iter", "n_fire"
                   "n_negative_modes", "n_negative_start", "n_t1", "n_t2", "min_edge",
                   "force_tol", "stress_tol", "solver")
 #: RelaxResult lists stored as JSON attributes
-_RELAX_JSON = ("escapes", "t1_events", "t2_events", "history")
+_RELAX_JSON = ("escapes", "t1_events", "t2_events", "twofold_events", "split_events",
+               "kept_vertices", "history")
 _RELAX_ARRAYS = ("t2_cells", "cell_ids", "vertex_ids", "collapsed_cells")
 
 

@@ -41,13 +41,23 @@ class RelaxResult:
         hexagonal lattice for p0 > p*, a saddle) and had to leave it.
     n_t1, n_t2 : int
     t1_events, t2_events : list of dict
+    twofold_events : list of dict
+        Dissolved two-fold vertices: vertex (id at the time), cells (start ids, −1 the
+        outside), position, length of its shorter edge.
+    split_events : list of dict
+        Split higher-order vertices: vertex and new_vertex (ids at the time), cells (its ring,
+        start ids), pair (the cells sharing the new edge), length, energy_change.
+    kept_vertices : list of tuple
+        The rings (start cell ids) of the higher-order vertices no split lowered, at the last
+        test.
     t2_cells : ndarray
         Ids (in the start mesh) of the cells removed by T2.
     cell_ids : ndarray (C_final,)
         Id in the start mesh of every final cell.
     vertex_ids : ndarray (V_final,)
         Id in the start mesh of every final vertex (T2s and dissolved two-fold vertices remove
-        vertices; a T2 keeps the first of its triangle's three).
+        vertices, a T2 keeping the first of its triangle's three; a split adds one, with the
+        split vertex's id).
     collapsed_cells : ndarray
     min_edge : float
         Shortest edge of the final state.
@@ -91,6 +101,9 @@ class RelaxResult:
     n_t2: int = 0
     t1_events: list = field(default_factory=list)
     t2_events: list = field(default_factory=list)
+    twofold_events: list = field(default_factory=list)
+    split_events: list = field(default_factory=list)
+    kept_vertices: list = field(default_factory=list)
     t2_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     cell_ids: np.ndarray | None = None
     vertex_ids: np.ndarray | None = None
