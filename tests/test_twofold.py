@@ -31,7 +31,7 @@ def insert_twofold(mesh, edge, t):
         ind.insert(k, v)
         img.insert(k, list(im))
     sides = np.diff(mesh.offsets)
-    sides[[c for c in (P, Q) if c >= 0]] += 1
+    np.add.at(sides, [c for c in (P, Q) if c >= 0], 1)  # (twice where P = Q: tiny boxes)
     return PolygonMesh(np.vstack([mesh.vertices, xv]), np.concatenate([[0], np.cumsum(sides)]),
                        np.array(ind), np.array(img) if mesh.periodic else None, mesh.box)
 
