@@ -178,6 +178,8 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
             split = topology.resolve_vertices(state, opts, ctx.tlog, ctx.timings)
             if split is not None:
                 state = split
+                ctx.unswappable.clear()  # edge ids of the old topology
+                ctx.fold_counts.clear()
                 ctx.set_tolerances(state.model, state.mesh)
                 continue
         if not opts.escape_saddles:
