@@ -188,7 +188,7 @@ def test_a_mesh_with_fourfold_vertices_is_split_unless_kept(tmp_path, capsys):
     res = pm.io.read_results(tmp_path / "split.h5")
     assert res.relax.counters["vertices_split"] == 36
     ev = res.relax.split_events
-    assert len(ev) == 36 and all(e["energy_change"] < 0 for e in ev)
+    assert len(ev) == 36 and all(e["slope"] < 0 for e in ev)
     assert {len(e["cells"]) for e in ev} == {4} and all(len(e["pair"]) == 2 for e in ev)
     assert main(args + ["--keep-vertices"]) == 0
     kept = json.loads(capsys.readouterr().out)

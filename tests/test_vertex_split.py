@@ -130,12 +130,22 @@ def test_a_contracted_edge_splits_back():
     tlog = TopologyLog()
     new = resolve_vertices(st, RelaxOptions(), tlog, {})
     assert new is not None and len(tlog.splits) == 1 and not tlog.kept
-    assert set(tlog.splits[0]["pair"]) == pair
-    assert tlog.splits[0]["energy_change"] < 0
-    # the decision's energy change is the model's total energy change
-    e0 = st.model.energy(m4)
-    assert abs(new.model.energy(new.mesh) - e0 - tlog.splits[0]["energy_change"]) < 1e-10 * e0
+    rec = tlog.splits[0]
+    assert set(rec["pair"]) == pair and rec["slope"] < 0
     assert _degrees(new.mesh)[4] == 0
+    # the slope is the steepest first-order change of the total energy over the splits and
+    # the directions of the new edge (36 directions, each split, ℓ = 1e-7 x the mean edge)
+    v = rec["vertex"]
+    ell = 1e-7 * float(np.mean(m4.edge_lengths()))
+    e0 = st.model.energy(m4)
+    slopes = []
+    for i, j in split_options(4):
+        for a in np.linspace(0, 2 * np.pi, 36, endpoint=False):
+            m, _ = split_vertices(m4, [(v, i, j)], ell, np.array([[np.cos(a), np.sin(a)]]))
+            slopes.append((st.model.rebind(m, vertex_map=np.arange(m4.n_vertices)).energy(m)
+                           - e0) / ell)
+    assert min(slopes) >= rec["slope"] - 1e-4 * abs(rec["slope"])
+    assert min(slopes) <= rec["slope"] + 0.02 * abs(rec["slope"])  # (10° steps: cos 5° off)
 
 
 def test_relaxing_a_tissue_with_fourfold_vertices_splits_them():
@@ -202,35 +212,63 @@ def test_five_fold_vertex_splits_twice():
     assert _degrees(out.mesh)[3] == out.mesh.n_vertices
 
 
-def _stable_fourfold():
-    """A relaxed tissue with one contracted edge, whose four edges at the vertex have a small
-    line tension and every other edge a large one: a split's new edge takes the mean tension
-    (a T1's rule) and costs more than the vertex's edges gain."""
-    mesh = pm.generate.voronoi(100, seed=4)
-    model = pm.Model.vertex_model(mesh, 3.5, 1.0)
-    base = pm.relax(model, mesh).mesh
-    m4 = contract(base, _separated_edges(base, 1))
-    v = int(np.flatnonzero(m4.topology.edge_degree == 4)[0])
-    e = m4.topology.edges
-    lam = np.full(e.n, 0.2)
-    lam[(e.verts == v).any(axis=1)] = 0.001
-    terms = [AreaElasticity(1.0, 1.0), LineTension(lam)]
-    return pm.Model(m4, terms), m4, v
-
-
-def test_a_stable_fourfold_vertex_is_kept():
-    model, m4, v = _stable_fourfold()
-    balanced = pm.relax(model, m4, split_vertices=False)  # the vertex at force balance
-    assert balanced.status == pm.Status.OK
-    tlog = TopologyLog()
-    st = State(balanced.model, balanced.mesh, True)
-    assert resolve_vertices(st, RelaxOptions(), tlog, {}) is None
-    assert list(tlog.kept) == [v] and not tlog.splits
-    out = pm.relax(model, m4)
+def test_vertices_at_zero_tension_are_kept():
+    """p0 = 4.1 > 4: the squares reach their preferred perimeter (energy 0, every tension
+    zero), and no split changes the energy at first order: all four-fold vertices kept."""
+    mesh = square_lattice(4, jitter=0.02)
+    out = pm.relax(pm.Model.vertex_model(mesh, 4.1, 1.0), mesh)
     assert out.status == pm.Status.OK, out.message
-    assert out.counters["vertices_kept"] == 1 and "vertices_split" not in out.counters
-    assert "1 vertex(es) of four or more cells kept" in out.message
-    assert _degrees(out.mesh)[4] == 1
+    assert out.energy < 1e-15
+    assert out.counters["vertices_kept"] == 16 and "vertices_split" not in out.counters
+    assert "16 vertex(es) of four or more cells kept" in out.message
+    assert len(out.kept_vertices) == 16 and all(len(r) == 4 for r in out.kept_vertices)
+    tlog = TopologyLog()
+    assert resolve_vertices(State(out.model, out.mesh, True), RelaxOptions(), tlog, {}) is None
+    assert len(tlog.kept) == 16
+
+
+@pytest.mark.parametrize("p0", [3.8, 3.9, 3.95])
+def test_near_the_transition_small_tensions_still_split(p0):
+    """Near p0 = 4 the tensions are small: a split at a T1's new edge length costs energy
+    before the neighbours relax (the O(ℓ²) part), but the first-order slope is negative and
+    the vertex is unstable. Decided by the slope, every vertex splits and the tissue relaxes
+    far below the frozen-junction minimum (review: with the finite-length rule all 100 were
+    kept at p0 = 3.9, E 0.098)."""
+    mesh = square_lattice(10, jitter=0.02)
+    model = pm.Model.vertex_model(mesh, p0, 1.0)
+    out = pm.relax(model, mesh)
+    frozen = pm.relax(model, mesh, split_vertices=False)
+    assert out.status == pm.Status.OK, out.message
+    assert out.counters["vertices_split"] == 100 and "vertices_kept" not in out.counters
+    assert out.energy < 0.5 * frozen.energy
+
+
+def test_a_split_by_per_edge_tensions_goes_along_the_force():
+    """Unequal line tensions at a four-fold vertex: the steepest split pulls the new edge
+    along the force of v1's sector, not along the plain sum of its edge directions (review:
+    a lattice with one column of vertical edges at Λ = 0 kept its vertices, ΔE +5.4e-3 along
+    the edge sum, −3.6e-3 along x). The new edge takes the mean Λ of the vertex's edges."""
+    n = 4
+    mesh = square_lattice(n)
+    e = mesh.topology.edges
+    d = mesh.corner_positions()[e.pos[:, 1]] - mesh.corner_positions()[e.pos[:, 0]]
+    x0 = mesh.vertices[e.verts[:, 0], 0]
+    lam = np.ones(e.n)
+    lam[(np.abs(d[:, 0]) < 1e-9) & (np.abs(x0 - 2.0) < 1e-9)] = 0.0  # vertical edges at x = 2
+    model = pm.Model(mesh, [AreaElasticity(1.0, 1.0), LineTension(lam)])
+    ev = model.evaluate(mesh, order=1)
+    assert np.abs(ev.gradient).max() < 1e-12  # balanced as it is
+    tlog = TopologyLog()
+    new = resolve_vertices(State(model, mesh, True), RelaxOptions(), tlog, {})
+    assert new is not None
+    at2 = {r["vertex"] for r in tlog.splits if abs(mesh.vertices[r["vertex"], 0] - 2.0) < 1e-9}
+    assert len(at2) == n  # the column of vertices with a tensionless edge pair splits
+    ne = new.mesh.topology.edges
+    got = new.model.term("tension").Lambda
+    for r in tlog.splits:
+        k = [q for q in range(ne.n) if set(ne.verts[q].tolist()) == {r["vertex"], r["new_vertex"]}]
+        ring = (e.verts == r["vertex"]).any(axis=1)
+        assert got[k[0]] == pytest.approx(lam[ring].mean())
 
 
 def test_no_split_with_the_topology_frozen():

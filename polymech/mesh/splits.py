@@ -84,7 +84,8 @@ def split_options(d) -> list[tuple[int, int]]:
     return [(i, j) for i in range(d) for j in range(i + 2, d) if j - i != d - 1]
 
 
-def split_vertices(mesh: PolygonMesh, splits, length) -> tuple[PolygonMesh, list]:
+def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=True,
+                   rings=None) -> tuple[PolygonMesh, list]:
     """Split vertices (see the module docstring).
 
     Parameters
@@ -95,6 +96,13 @@ def split_vertices(mesh: PolygonMesh, splits, length) -> tuple[PolygonMesh, list
         (:func:`vertex_ring` order) that share the new edge.
     length : float or sequence of float
         New edge length(s).
+    directions : array (n, 2), optional
+        Unit vector from v2 to v1 of each split (default: the sum of v1's edge directions
+        less v2's, normalized).
+    check : bool
+        Test the changed cells (``valid`` in the records; else every split is taken valid).
+    rings : dict, optional
+        :func:`vertex_ring` of the vertices, where already computed.
 
     Returns
     -------
@@ -128,7 +136,7 @@ def split_vertices(mesh: PolygonMesh, splits, length) -> tuple[PolygonMesh, list
         return w @ box, s
 
     for k, (v, i, j) in enumerate(splits):
-        pos, dirs = vertex_ring(mesh, v)
+        pos, dirs = rings[v] if rings is not None and v in rings else vertex_ring(mesh, v)
         d = len(pos)
         if not (0 <= i < j < d and 2 <= j - i <= d - 2):
             raise MeshError(f"vertex {v}: ({i}, {j}) is no split of a vertex of {d} cells "
@@ -136,12 +144,12 @@ def split_vertices(mesh: PolygonMesh, splits, length) -> tuple[PolygonMesh, list
         flat = not (np.abs(dirs).sum(axis=1) > 0).all()  # an edge of zero length at v
         side1 = np.zeros(d, dtype=bool)  # edges of v1: i, ..., j − 1
         side1[i:j] = True
-        n = dirs[side1].sum(axis=0) - dirs[~side1].sum(axis=0)
-        nn = float(np.linalg.norm(n))
-        if not nn > 0:
-            n = np.array([-dirs[i, 1], dirs[i, 0]])
+        if directions is not None:
+            n = np.asarray(directions[k], dtype=float)
         else:
-            n = n / nn
+            n = dirs[side1].sum(axis=0) - dirs[~side1].sum(axis=0)
+            nn = float(np.linalg.norm(n))
+            n = n / nn if nn > 0 else np.array([-dirs[i, 1], dirs[i, 0]])
         half = 0.5 * lengths[k] * n
         p1, s1 = place(mesh.vertices[v] + half)
         p2, s2 = place(mesh.vertices[v] - half)
@@ -181,9 +189,11 @@ def split_vertices(mesh: PolygonMesh, splits, length) -> tuple[PolygonMesh, list
             images[first[p] + t] = img
     new = PolygonMesh(np.concatenate([verts, new_verts]), offsets, indices,
                       images if box is not None else None, box, dict(mesh.cell_data))
-    bad = ~(new.cell_areas() > 0)  # every cell at once: inverted, or sides crossing
-    for b, cross, _, _ in side_crossings(new, new.corner_positions()):
-        bad[b.cells[cross.any(axis=1)]] = True
+    bad = np.zeros(new.n_cells, dtype=bool)
+    if check:
+        bad = ~(new.cell_areas() > 0)  # every cell at once: inverted, or sides crossing
+        for b, cross, _, _ in side_crossings(new, new.corner_positions()):
+            bad[b.cells[cross.any(axis=1)]] = True
     for rec in records:
         rec["valid"] = not rec.pop("flat") and not bad[list(rec["cells"])].any()
     return new, records

@@ -426,7 +426,8 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         kept = list(ctx.tlog.kept.values())
         where = "; ".join(",".join(map(str, r)) for r in kept[:3])
         notes.append(f"{len(kept)} vertex(es) of four or more cells kept: no split lowers the "
-                     f"energy there (cells {where}{'; ...' if len(kept) > 3 else ''})")
+                     f"energy there at first order (cells {where}"
+                     f"{'; ...' if len(kept) > 3 else ''})")
     if ctx.tlog.n_t2:
         cells = [r["cell"] for r in ctx.tlog.t2]
         notes.append(f"{len(cells)} collapsing triangle(s) removed by T2 (cells "

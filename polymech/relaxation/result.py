@@ -46,7 +46,8 @@ class RelaxResult:
         outside), position, length of its shorter edge.
     split_events : list of dict
         Split higher-order vertices: vertex and new_vertex (ids at the time), cells (its ring,
-        start ids), pair (the cells sharing the new edge), length, energy_change.
+        start ids), pair (the cells sharing the new edge), length, slope (dE/dℓ of the new
+        edge's length at ℓ = 0, < 0).
     kept_vertices : list of tuple
         The rings (start cell ids) of the higher-order vertices no split lowered, at the last
         test.

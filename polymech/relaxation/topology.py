@@ -249,87 +249,148 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
     return State(model, mesh, state.box, cell_ids, vertex_ids)
 
 
-#: a split is taken when it lowers the energy of the cells around the vertex by more than this
-#: × their energy (rounding of the comparison)
-SPLIT_RTOL = 1e-10
-#: rounds of :func:`resolve_vertices` at most (a d-fold vertex needs d − 3 splits; vertices
-#: sharing a cell are decided in different rounds)
-SPLIT_ROUNDS = 50
+#: the first-order energy change of a split is measured with its new edge this × the mean edge
+SPLIT_PROBE = 1e-6
+#: a split is made where its slope dE/dℓ (the most negative over the new edge's direction) is
+#: below −this × the model's force scale (above the probe's rounding and its O(ℓ) remainder)
+SPLIT_SLOPE = 1e-6
 
 
 def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | None:
     """Split the higher-order vertices (four or more edges, interior;
-    :mod:`polymech.mesh.splits`) where a split lowers the energy, each the split that lowers
-    it most; a new :class:`State` with the model rebound, or None when nothing changed.
+    :mod:`polymech.mesh.splits`) that a split destabilizes, each by its steepest split; a new
+    :class:`State` with the model rebound, or None when nothing changed.
 
-    Every split of every candidate is tried with the new edge of a T1 (``t1_new_length`` ×
-    the threshold) and the energy of the cells around the vertex compared with theirs before
-    (the other vertices and the box where they are: at a force-balanced state the first-order
-    change is the split's own). Vertices sharing no cell are decided together (one mesh and
-    one rebound model per split index), the others in later rounds, and a vertex left over
-    by a split (a five-fold one leaves a four-fold one) in the next. A vertex that no split
-    lowers is kept (``tlog.kept``: stable, as a four-fold vertex can be in the vertex model)
-    and tried again at the next call."""
+    Called at force balance. The energy change of a split by a new edge of length ℓ pointing
+    along the unit vector n (v1 = v + ℓn/2, v2 = v − ℓn/2) is, to first order,
+    ℓ (T + n·G): T the new edge's tension (∂E/∂ℓ of its own length), G half the difference
+    of the forces of v1's and v2's sectors. Both are read off three probes of the ring cells'
+    energy at ℓ = ``SPLIT_PROBE`` × the mean edge (n = ±x, +y), for every split of the
+    vertex; the steepest split has n = −G/|G| and slope T − |G|. It is made where that slope
+    is below −``SPLIT_SLOPE`` × the model's force scale: the vertex is unstable, whatever
+    the remainder of order ℓ² does at finite ℓ (near the rigidity transition, where the
+    tensions are small, a split at a T1's new edge length can cost energy before the
+    neighbours relax). The new edge is then placed at a T1's new length (``t1_new_length`` ×
+    the threshold, at most half the mean edge; halved where a cell would fold), and the
+    relaxation goes on. A vertex no split destabilizes is kept (``tlog.kept``: stable, as a
+    four-fold vertex can be in the vertex model) and tried again at the next call; a vertex of
+    five or more edges splits once per call (the rest is decided at the next balance).
+    Vertices sharing no cell are probed together (one mesh and one rebound model per probe);
+    all splits are made at once. A per-edge tension of the new edge is the mean of the
+    vertex's edges' (a T1's new edge takes the swapped one's)."""
+    from .context import rounding_floor
+
     t0 = time.perf_counter()
     mesh, model, cell_ids, vertex_ids = state.mesh, state.model, state.cell_ids, state.vertex_ids
-    length = opts.t1_new_length * t1_threshold(mesh, opts)
-    changed, decided = False, set()
     tlog.kept = {}
-    for _ in range(SPLIT_ROUNDS):
-        cand = [v for v in splits.higher_order_vertices(mesh).tolist() if v not in decided]
-        if not cand:
-            break
-        off, vcells = mesh.topology.vertex_cells
-        used = np.zeros(mesh.n_cells, dtype=bool)
-        batch = []
-        for v in cand:  # vertices sharing no cell (their rings do not overlap)
-            ring = vcells[off[v]:off[v + 1]]
-            if not used[ring].any():
-                used[ring] = True
-                batch.append(v)
-        rings = {v: vcells[off[v]:off[v + 1]] for v in batch}
-        cells = np.concatenate([rings[v] for v in batch])
-        e_old = model.assembler.cell_energies(mesh.corner_positions(), cells)
-        before = {v: float(e_old[rings[v]].sum()) for v in batch}
-        best = {}  # v → (ΔE, (v, i, j))
-        n_opt = max(len(splits.split_options(len(rings[v]))) for v in batch)
-        for o in range(n_opt):
-            tried = [(v, *splits.split_options(len(rings[v]))[o]) for v in batch
-                     if o < len(splits.split_options(len(rings[v])))]
-            new_mesh, recs = splits.split_vertices(mesh, tried, length)
-            new_model = model.rebind(new_mesh, vertex_map=np.arange(mesh.n_vertices))
-            e_new = new_model.assembler.cell_energies(new_mesh.corner_positions(), cells)
-            for t, r in zip(tried, recs):
-                v = t[0]
-                if not r["valid"]:
-                    continue
-                dE = float(e_new[rings[v]].sum()) - before[v]
-                if v not in best or dE < best[v][0]:
-                    best[v] = (dE, t)
-        take = []
-        for v in batch:
-            decided.add(v)
-            dE = best.get(v, (np.inf,))[0]
-            if dE < -SPLIT_RTOL * max(abs(before[v]), 1e-300):
-                take.append((v, best[v][1], dE))
-            else:
-                tlog.kept[v] = tuple(int(cell_ids[c]) for c in rings[v])
-        if not take:
-            continue
-        new_mesh, recs = splits.split_vertices(mesh, [t for _, t, _ in take], length)
-        for r, (_, _, dE) in zip(recs, take):
-            r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
-            r["pair"] = tuple(int(cell_ids[c]) for c in r["pair"])
-            r["energy_change"] = dE
-            del r["valid"]
-        tlog.splits.extend(recs)
-        vertex_ids = np.concatenate([vertex_ids, vertex_ids[[v for v, _, _ in take]]])
-        model = model.rebind(new_mesh, vertex_map=np.arange(mesh.n_vertices))
-        mesh = new_mesh
-        changed = True
-        decided.difference_update(v for v, _, _ in take)  # a d-fold one may split again
-        log.info("%d higher-order vertex(es) split (total %d)", len(recs), len(tlog.splits))
-    timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
-    if not changed:
+    cand = splits.higher_order_vertices(mesh).tolist()
+    if not cand:
         return None
-    return State(model, mesh, state.box, cell_ids, vertex_ids)
+    L_mean = float(np.mean(mesh.edge_lengths()))
+    probe = SPLIT_PROBE * L_mean
+    length = min(opts.t1_new_length * t1_threshold(mesh, opts), 0.5 * L_mean)
+    f_scale = rounding_floor(model, mesh)[2]
+    off, vcells = mesh.topology.vertex_cells
+    rings = {v: vcells[off[v]:off[v + 1]] for v in cand}
+    Y0 = mesh.corner_positions()
+    ident = np.arange(mesh.n_vertices)
+    ring_of = {v: splits.vertex_ring(mesh, v) for v in cand}
+    best = {}  # v → (slope, (v, i, j), n)
+    todo = list(cand)
+    probes = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])
+    while todo:
+        used = np.zeros(mesh.n_cells, dtype=bool)
+        batch, rest = [], []
+        for v in todo:  # vertices sharing no cell: their probes do not mix
+            if used[rings[v]].any():
+                rest.append(v)
+            else:
+                batch.append(v)
+                used[rings[v]] = True
+        todo = rest
+        cells = np.concatenate([rings[v] for v in batch])
+        e_old = model.assembler.cell_energies(Y0, cells)
+        before = {v: float(e_old[rings[v]].sum()) for v in batch}
+        opts_of = {v: splits.split_options(len(rings[v])) for v in batch}
+        for o in range(max(len(x) for x in opts_of.values())):
+            tried = [(v, *opts_of[v][o]) for v in batch if o < len(opts_of[v])]
+            slope = np.empty((len(tried), 3))
+            for q, n in enumerate(probes):
+                new_mesh, _ = splits.split_vertices(mesh, tried, probe,
+                                                    np.repeat(n[None], len(tried), axis=0),
+                                                    check=False, rings=ring_of)
+                probed = _local_new_tension(model, model.rebind(new_mesh, vertex_map=ident),
+                                            mesh, new_mesh, [sp[0] for sp in tried])
+                e_new = probed.assembler.cell_energies(new_mesh.corner_positions(), cells)
+                for t, sp in enumerate(tried):
+                    slope[t, q] = (float(e_new[rings[sp[0]]].sum()) - before[sp[0]]) / probe
+            T = 0.5 * (slope[:, 0] + slope[:, 1])
+            G = np.column_stack([0.5 * (slope[:, 0] - slope[:, 1]), slope[:, 2] - T])
+            gn = np.linalg.norm(G, axis=1)
+            for t, sp in enumerate(tried):
+                s = float(T[t] - gn[t])
+                n = -G[t] / gn[t] if gn[t] > 0 else np.array([1.0, 0.0])
+                if sp[0] not in best or s < best[sp[0]][0]:
+                    best[sp[0]] = (s, sp, n)
+    take = [v for v in cand if best[v][0] < -SPLIT_SLOPE * f_scale]
+    lens = {v: length for v in take}
+    new_mesh = recs = None
+    for _ in range(4):  # a split that folds a cell at this length: halved, then dropped
+        if not take:
+            break
+        new_mesh, recs = splits.split_vertices(mesh, [best[v][1] for v in take],
+                                               [lens[v] for v in take],
+                                               np.array([best[v][2] for v in take]),
+                                               rings=ring_of)
+        bad = [v for v, r in zip(take, recs) if not r["valid"]]
+        if not bad:
+            break
+        for v in bad:
+            lens[v] *= 0.5
+    else:
+        take = [v for v, r in zip(take, recs) if r["valid"]]
+        new_mesh = recs = None
+        if take:
+            new_mesh, recs = splits.split_vertices(mesh, [best[v][1] for v in take],
+                                                   [lens[v] for v in take],
+                                                   np.array([best[v][2] for v in take]),
+                                                   rings=ring_of)
+    for v in cand:
+        if v not in take:
+            tlog.kept[v] = tuple(int(cell_ids[c]) for c in rings[v])
+    if not take:
+        timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
+        return None
+    for r, v in zip(recs, take):
+        r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
+        r["pair"] = tuple(int(cell_ids[c]) for c in r["pair"])
+        r["slope"] = best[v][0]
+        del r["valid"]
+    tlog.splits.extend(recs)
+    vertex_ids = np.concatenate([vertex_ids, vertex_ids[take]])
+    new_model = _local_new_tension(model, model.rebind(new_mesh, vertex_map=ident), mesh,
+                                   new_mesh, take)
+    log.info("%d higher-order vertex(es) split (total %d)", len(recs), len(tlog.splits))
+    timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
+    return State(new_model, new_mesh, state.box, cell_ids, vertex_ids)
+
+
+def _local_new_tension(old_model, model, old_mesh, new_mesh, split):
+    """``model`` (rebound to ``new_mesh``) with the per-edge tension of each split's new edge
+    (between vertex ``split[k]`` and the new vertex V + k) the mean of that vertex's edges'
+    in ``old_model`` (the remap gave it the mean of all edges: nothing disappeared)."""
+    t_old, t = old_model.term("tension"), model.term("tension")
+    if t_old is None or np.all(t_old.Lambda == t_old.Lambda[0]):
+        return model
+    from ..energy import LineTension
+    from ..model import Model
+
+    old = old_mesh.topology.edges.verts
+    ne = new_mesh.topology.edges.verts
+    lam = np.array(t.Lambda, dtype=float)
+    V = old_mesh.n_vertices
+    for k, v in enumerate(split):
+        new = ((ne[:, 0] == v) & (ne[:, 1] == V + k)) | ((ne[:, 1] == v) & (ne[:, 0] == V + k))
+        lam[new] = float(np.mean(t_old.Lambda[(old == v).any(axis=1)]))
+    terms = [LineTension(lam) if x is t else x for x in model.terms]
+    return Model(new_mesh, terms, model.meta)
