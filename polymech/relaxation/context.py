@@ -8,35 +8,8 @@ import time
 import numpy as np
 
 from ..geometry import lengths
+from .scales import rounding_floor
 from .topology import TopologyLog
-
-
-def rounding_floor(model, mesh):
-    """Forces and stresses below which rounding dominates: a vertex force is a sum of terms as
-    large as K(|A|+|A0|)L and Γ(P+|P0|), so it cannot be resolved below ~eps times that (at
-    r = 1e6 an absolute 1e-10 is below rounding). Returns (force floor, stress floor, the
-    force scale)."""
-    eps = np.finfo(float).eps
-    A = np.abs(mesh.cell_areas())
-    P = mesh.cell_perimeters()
-    L = float(np.mean(mesh.edge_lengths()))
-    par = model.cell_parameters()
-    s = np.zeros(mesh.n_cells)
-    if "K" in par:
-        s += np.asarray(par["K"]) * (A + np.abs(par["A0"])) * L
-    if "Gamma" in par:
-        s += np.asarray(par["Gamma"]) * (P + np.abs(par["P0"]))
-    t = model.term("tension")
-    lam = float(np.abs(t.Lambda).max()) if t is not None else 0.0
-    # terms with other parameters (user-defined ones) estimate their own per-element scale
-    own = [np.asarray(t.force_scale(mesh)) for t in model.terms if hasattr(t, "force_scale")]
-    own_max = sum(float(o.max(initial=0.0)) for o in own)
-    own_mean = sum(float(o.mean()) for o in own if len(o))
-    fscale = float(s.max() if len(s) else 0.0) + lam + own_max
-    nnz = len(mesh.indices)
-    f_floor = 64 * eps * fscale
-    s_floor = 64 * eps * fscale * L * np.sqrt(nnz) / max(mesh.area(), 1e-300)
-    return f_floor, s_floor, float(np.mean(s)) + lam + own_mean
 
 
 class Context:

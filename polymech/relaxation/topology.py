@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from ..mesh import changes, splits
+from .scales import rounding_floor
 from .state import State
 
 log = logging.getLogger(__name__)
@@ -278,8 +279,6 @@ def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | 
     Vertices sharing no cell are probed together (one mesh and one rebound model per probe);
     all splits are made at once. A per-edge tension of the new edge is the mean of the
     vertex's edges' (a T1's new edge takes the swapped one's)."""
-    from .context import rounding_floor
-
     t0 = time.perf_counter()
     mesh, model, cell_ids, vertex_ids = state.mesh, state.model, state.cell_ids, state.vertex_ids
     tlog.kept = {}
