@@ -485,3 +485,23 @@ def test_per_vertex_friction_follows_its_vertices_through_the_relaxation():
     ref = pm.rheology(rr.model, rr.mesh, OMEGA, friction=zeta[rr.vertex_ids], method="exact")
     assert res.status == pm.Status.OK
     np.testing.assert_allclose(res.C, ref.C, rtol=1e-9, atol=1e-12)
+
+
+def test_cli_keep_vertices(tmp_path, capsys):
+    """`rheology` relaxes first: a square lattice's four-fold vertices are split (its state has
+    twice the vertices) unless --keep-vertices."""
+    from polymech.mesh import PolygonMesh
+
+    n = 4
+    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float)
+             for i in range(n) for j in range(n)]
+    mesh = PolygonMesh.from_polygons(polys, box=np.array([[n, 0.0], [0.0, n]]))
+    mesh = mesh.with_geometry(mesh.vertices + 0.02 * np.random.default_rng(2).standard_normal(
+        mesh.vertices.shape))
+    pm.io.write_mesh(mesh, tmp_path / "sq.vtu")
+    args = ["rheology", str(tmp_path / "sq.vtu"), "--p0", "3.6", "--r", "1", "--omega", "1",
+            "-q", "--json"]
+    for extra, nv in (([], 32), (["--keep-vertices"], 16)):
+        assert main(args + extra + ["-o", str(tmp_path / "r.h5")]) == 0
+        capsys.readouterr()
+        assert read_rheology(tmp_path / "r.h5").static.mesh.n_vertices == nv

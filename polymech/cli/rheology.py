@@ -46,6 +46,9 @@ def add_parser(sub):
                    help="direct backend")
     m.add_argument("--no-t1", action="store_true",
                    help="freeze the topology during relaxation (no T1 transitions)")
+    m.add_argument("--keep-vertices", action="store_true",
+                   help="keep vertices of four or more cells as they are (default: split where "
+                        "a split lowers the energy)")
     m.add_argument("--fixed-box", action="store_true", help="keep the box (sigma reported)")
     m.add_argument("--no-relax", action="store_true",
                    help="use the mesh as the reference state as it is")
@@ -90,6 +93,7 @@ def run(args, argv):
     mesh = read_input(args)
     model = build_model(args, mesh)
     ropt = RelaxOptions(force_tol=args.force_tol, t1=not args.no_t1, box=not args.fixed_box,
+                        split_vertices=not args.keep_vertices,
                         progress=None if args.quiet else RelaxProgress())
     if args.max_iter is not None:
         ropt.max_iter = args.max_iter
