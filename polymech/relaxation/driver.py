@@ -354,6 +354,11 @@ def _no_change_hint(opts, mesh, k) -> str:
         return ("; its two-fold end could not be dissolved (a cell there would keep fewer than "
                 "three corners or stop being a simple counter-clockwise polygon, the side "
                 "replacing it would cut a neighbour, or one cell lies on both sides of it)")
+    deg = topo.edge_degree[topo.edges.verts[k]]
+    if (deg >= 4).any():
+        return (f"; no T1 is possible there: its end has {int(deg.max())} edges (a vertex of "
+                "four or more cells, from the input; such vertices are tested for a split "
+                "only at force balance, which this state did not reach)")
     return "; no T1 is possible there (not two trivalent vertices between four cells)"
 
 
