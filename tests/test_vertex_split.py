@@ -276,3 +276,35 @@ def test_no_split_with_the_topology_frozen():
     out = pm.relax(pm.Model.vertex_model(mesh, 3.6, 1.0), mesh, t1=False)
     assert "vertices_split" not in out.counters
     assert _degrees(out.mesh)[4] == 16
+
+
+def test_a_split_whose_steepest_direction_folds_a_cell_takes_an_allowed_one():
+    """Per-cell A0 spread over [0.5, 1.5]: at some vertices the steepest direction −G/|G|
+    lies where a split folds a cell at any length. The split goes along the best direction it
+    allows instead, and a vertex next to such a one is not blocked with it (second review:
+    2 of 16 kept although unstable, slope −0.062)."""
+    rng = np.random.default_rng(1)
+    sq = square_lattice(4, jitter=0.03, seed=2)
+    model = pm.Model(sq, [AreaElasticity(1.0, rng.uniform(0.5, 1.5, sq.n_cells)),
+                          pm.energy.PerimeterElasticity(1.0, 3.7)])
+    out = pm.relax(model, sq)
+    assert out.status == pm.Status.OK, out.message
+    assert out.counters["vertices_split"] == 16
+    assert "vertices_kept" not in out.counters and "vertices_unsplittable" not in out.counters
+    assert _degrees(out.mesh)[3] == out.mesh.n_vertices
+
+
+def test_a_stiff_block_at_zero_tension_is_not_split():
+    """p0 = 4.1 on 20 × 20 squares with a 2 × 2 block of cells 10⁴ × stiffer: the state reaches zero energy, no
+    split can lower it. The probes' O(ℓ) remainder, large at the stiff cells, is extrapolated
+    away and the threshold is the vertex's cells' own scale (second review: a split there,
+    then 32 T1s back and forth and `not_converged`)."""
+    n = 20
+    K = np.ones(n * n)
+    K[[9 * n + 9, 9 * n + 10, 10 * n + 9, 10 * n + 10]] = 1e4
+    sq = square_lattice(n, jitter=0.05, seed=0)
+    model = pm.Model(sq, [AreaElasticity(K, 1.0), pm.energy.PerimeterElasticity(K.copy(), 4.1)])
+    out = pm.relax(model, sq)
+    assert out.status == pm.Status.OK, out.message
+    assert "vertices_split" not in out.counters and out.counters["vertices_kept"] == n * n
+    assert out.n_t1 == 0 and out.energy < 1e-15

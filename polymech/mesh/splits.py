@@ -92,8 +92,9 @@ def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=Tru
     ----------
     mesh : PolygonMesh
     splits : sequence of (v, i, j)
-        Vertex ids (from :func:`higher_order_vertices`, no two in one cell) and the ring cells
-        (:func:`vertex_ring` order) that share the new edge.
+        Distinct vertex ids (from :func:`higher_order_vertices`; two may share a cell, each
+        replaces its own corner of it) and the ring cells (:func:`vertex_ring` order) that
+        share the new edge.
     length : float or sequence of float
         New edge length(s).
     directions : array (n, 2), optional

@@ -433,6 +433,12 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         notes.append(f"{len(kept)} vertex(es) of four or more cells kept: no split lowers the "
                      f"energy there at first order (cells {where}"
                      f"{'; ...' if len(kept) > 3 else ''})")
+    if ctx.tlog.unsplittable:
+        un = list(ctx.tlog.unsplittable.values())
+        where = "; ".join(",".join(map(str, r)) for r in un[:3])
+        notes.append(f"{len(un)} vertex(es) of four or more cells left unsplit although a split "
+                     f"lowers the energy: every split tried folds a cell (cells {where}"
+                     f"{'; ...' if len(un) > 3 else ''})")
     if ctx.tlog.n_t2:
         cells = [r["cell"] for r in ctx.tlog.t2]
         notes.append(f"{len(cells)} collapsing triangle(s) removed by T2 (cells "
@@ -453,6 +459,8 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
         counters["vertices_split"] = len(ctx.tlog.splits)
     if ctx.tlog.kept:
         counters["vertices_kept"] = len(ctx.tlog.kept)
+    if ctx.tlog.unsplittable:
+        counters["vertices_unsplittable"] = len(ctx.tlog.unsplittable)
     return RelaxResult(
         mesh=mesh, model=state.model, energy=float(ev.energy), max_force=maxf,
         stress=None if stress is None else np.asarray(stress, dtype=float), status=status,

@@ -32,3 +32,38 @@ def rounding_floor(model, mesh):
     f_floor = 64 * eps * fscale
     s_floor = 64 * eps * fscale * L * np.sqrt(nnz) / max(mesh.area(), 1e-300)
     return f_floor, s_floor, float(np.mean(s)) + lam + own_mean
+
+
+def cell_force_scales(model, mesh) -> np.ndarray:
+    """The force scale of each cell, (C,): K(|A| + |A0|)L̄ + Γ(P + |P0|) of its built-in
+    terms, a user cell term's own per-cell scale, and the largest scale among its edges of the
+    edge terms (|Λ|, a user edge term's own) — what a local decision (a vertex split) measures
+    its slopes against, rather than the tissue's mean."""
+    A = np.abs(mesh.cell_areas())
+    P = mesh.cell_perimeters()
+    L = float(np.mean(mesh.edge_lengths()))
+    par = model.cell_parameters()
+    s = np.zeros(mesh.n_cells)
+    if "K" in par:
+        s += np.asarray(par["K"]) * (A + np.abs(par["A0"])) * L
+    if "Gamma" in par:
+        s += np.asarray(par["Gamma"]) * (P + np.abs(par["P0"]))
+    ec = mesh.topology.edges.cells
+    edge = np.zeros(len(ec))
+    t = model.term("tension")
+    if t is not None:
+        edge += np.abs(np.broadcast_to(np.asarray(t.Lambda, dtype=float), (len(ec),)))
+    for term in model.terms:
+        if hasattr(term, "force_scale"):
+            own = np.asarray(term.force_scale(mesh), dtype=float)
+            if term.support == "cells":
+                s += own
+            else:
+                edge += own
+    if edge.any():
+        best = np.zeros(mesh.n_cells)
+        np.maximum.at(best, ec[:, 0], edge)
+        inner = ec[:, 1] >= 0
+        np.maximum.at(best, ec[inner, 1], edge[inner])
+        s += best
+    return s

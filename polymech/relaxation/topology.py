@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ..mesh import changes, splits
-from .scales import rounding_floor
+from .scales import cell_force_scales
 from .state import State
 
 log = logging.getLogger(__name__)
@@ -35,6 +35,7 @@ class TopologyLog:
         self.twofold = []
         self.splits = []
         self.kept = {}  # higher-order vertex (current id) → its ring cells (start ids), stable
+        self.unsplittable = {}  # … unstable, but every split tried folds a cell
         self.swap_count = {}
 
     @property
@@ -251,119 +252,199 @@ def apply(state: State, opts, tlog: TopologyLog, timings, forced=(), widen=1.0) 
 
 
 #: the first-order energy change of a split is measured with its new edge this × the mean edge
+#: (and twice that: the O(ℓ) remainder is extrapolated away)
 SPLIT_PROBE = 1e-6
-#: a split is made where its slope dE/dℓ (the most negative over the new edge's direction) is
-#: below −this × the model's force scale (above the probe's rounding and its O(ℓ) remainder)
-SPLIT_SLOPE = 1e-6
+#: a split is made where its slope dE/dℓ (the most negative over the new edge's allowed
+#: directions) is below −this × the largest force scale of the vertex's cells (and below the
+#: probes' rounding, 64 eps × the cells' energy / ℓ)
+SPLIT_SLOPE = 1e-9
+#: directions tried for a split's new edge: the steepest, then the allowed ones of this grid
+SPLIT_DIRECTIONS = 72
+#: candidate (split, direction) pairs tested for a fold per vertex, best first
+SPLIT_TRIES = 6
+
+
+def _ring_cells_batches(cand, rings, n_cells):
+    """The vertices ``cand`` in batches whose rings share no cell (greedy, in order)."""
+    todo, out = list(cand), []
+    while todo:
+        used = np.zeros(n_cells, dtype=bool)
+        batch, rest = [], []
+        for v in todo:
+            if used[rings[v]].any():
+                rest.append(v)
+            else:
+                batch.append(v)
+                used[rings[v]] = True
+        out.append(batch)
+        todo = rest
+    return out
+
+
+def _in_arc(phi, a, b):
+    """Is the angle ``phi`` (array) on the counter-clockwise arc from a to b (inclusive)?"""
+    two = 2 * np.pi
+    return np.mod(phi - a, two) <= np.mod(b - a, two) + 1e-12
+
+
+def _candidates(T, G, dirs, i, j):
+    """(slope, unit n) of the allowed directions of split (i, j), best first: v1 = v + ℓn/2
+    moves out of v2's cells and v2 out of v1's (n not on the arc of v2's edges j … i − 1, −n
+    not on that of v1's edges i … j − 1; elsewhere a cell folds at every length). Slope T +
+    n·G; the steepest n = −G/|G| where allowed, then a grid of ``SPLIT_DIRECTIONS``."""
+    d = len(dirs)
+    ang = np.arctan2(dirs[:, 1], dirs[:, 0])
+    phi = np.linspace(-np.pi, np.pi, SPLIT_DIRECTIONS, endpoint=False)
+    gn = float(np.linalg.norm(G))
+    if gn > 0:
+        phi = np.concatenate([[np.arctan2(-G[1], -G[0])], phi])
+    n = np.column_stack([np.cos(phi), np.sin(phi)])
+    bad2 = _in_arc(phi, ang[j], ang[(i - 1) % d])
+    bad1 = _in_arc(phi + np.pi, ang[i], ang[(j - 1) % d])
+    ok = ~bad2 & ~bad1
+    slope = T + n @ G
+    order = np.flatnonzero(ok)[np.argsort(slope[ok], kind="stable")]
+    return [(float(slope[k]), n[k]) for k in order]
 
 
 def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | None:
     """Split the higher-order vertices (four or more edges, interior;
-    :mod:`polymech.mesh.splits`) that a split destabilizes, each by its steepest split; a new
-    :class:`State` with the model rebound, or None when nothing changed.
+    :mod:`polymech.mesh.splits`) that a split destabilizes, each by its steepest allowed
+    split; a new :class:`State` with the model rebound, or None when nothing changed.
 
     Called at force balance. The energy change of a split by a new edge of length ℓ pointing
     along the unit vector n (v1 = v + ℓn/2, v2 = v − ℓn/2) is, to first order,
     ℓ (T + n·G): T the new edge's tension (∂E/∂ℓ of its own length), G half the difference
-    of the forces of v1's and v2's sectors. Both are read off three probes of the ring cells'
-    energy at ℓ = ``SPLIT_PROBE`` × the mean edge (n = ±x, +y), for every split of the
-    vertex; the steepest split has n = −G/|G| and slope T − |G|. It is made where that slope
-    is below −``SPLIT_SLOPE`` × the model's force scale: the vertex is unstable, whatever
-    the remainder of order ℓ² does at finite ℓ (near the rigidity transition, where the
-    tensions are small, a split at a T1's new edge length can cost energy before the
-    neighbours relax). The new edge is then placed at a T1's new length (``t1_new_length`` ×
-    the threshold, at most half the mean edge; halved where a cell would fold), and the
-    relaxation goes on. A vertex no split destabilizes is kept (``tlog.kept``: stable, as a
-    four-fold vertex can be in the vertex model) and tried again at the next call; a vertex of
-    five or more edges splits once per call (the rest is decided at the next balance).
-    Vertices sharing no cell are probed together (one mesh and one rebound model per probe);
-    all splits are made at once. A per-edge tension of the new edge is the mean of the
-    vertex's edges' (a T1's new edge takes the swapped one's)."""
+    of the forces of v1's and v2's sectors (the vertex's net force drops out). Both are read
+    off probes of the ring cells' energy along ±x and +y at ℓ = ``SPLIT_PROBE`` × the mean
+    edge and at 2ℓ (the O(ℓ) remainder extrapolated away), for every split of the vertex.
+    A split allows only the directions that move v1 out of v2's cells and v2 out of v1's
+    (else a cell folds at every length); over those, the steepest (n = −G/|G| where allowed)
+    is made where its slope is below −``SPLIT_SLOPE`` × the largest force scale of the
+    vertex's cells and the probes' rounding: the vertex is unstable, whatever the remainder of
+    order ℓ² does at finite ℓ (near the rigidity transition, where the tensions are small, a
+    split at a T1's new edge length can cost energy before the neighbours relax). The new
+    edge is placed at a T1's new length (``t1_new_length`` × the threshold, at most half the
+    mean edge); a split that folds a cell there takes the next allowed direction or split
+    (``SPLIT_TRIES``), then a quarter of the length. A vertex no split destabilizes is kept
+    (``tlog.kept``: stable, as a four-fold vertex can be in the vertex model, or flat at zero
+    tension) and tried again at the next call; one whose every tried split folds a cell is
+    ``tlog.unsplittable``; a vertex of five or more edges splits once per call (the rest is
+    decided at the next balance). Vertices sharing no cell are probed and tested together;
+    the splits are made at once (one that folds a cell with a neighbour's split waits for the
+    next call). A per-edge tension of the new edge is the mean of the vertex's edges' (a
+    T1's new edge takes the swapped one's)."""
     t0 = time.perf_counter()
     mesh, model, cell_ids, vertex_ids = state.mesh, state.model, state.cell_ids, state.vertex_ids
-    tlog.kept = {}
+    tlog.kept, tlog.unsplittable = {}, {}
     cand = splits.higher_order_vertices(mesh).tolist()
     if not cand:
         return None
     L_mean = float(np.mean(mesh.edge_lengths()))
     probe = SPLIT_PROBE * L_mean
     length = min(opts.t1_new_length * t1_threshold(mesh, opts), 0.5 * L_mean)
-    f_scale = rounding_floor(model, mesh)[2]
+    c_scale = cell_force_scales(model, mesh)
     off, vcells = mesh.topology.vertex_cells
     rings = {v: vcells[off[v]:off[v + 1]] for v in cand}
+    ring_of = {v: splits.vertex_ring(mesh, v) for v in cand}
     Y0 = mesh.corner_positions()
     ident = np.arange(mesh.n_vertices)
-    ring_of = {v: splits.vertex_ring(mesh, v) for v in cand}
-    best = {}  # v → (slope, (v, i, j), n)
-    todo = list(cand)
+    batches = _ring_cells_batches(cand, rings, mesh.n_cells)
     probes = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])
-    while todo:
-        used = np.zeros(mesh.n_cells, dtype=bool)
-        batch, rest = [], []
-        for v in todo:  # vertices sharing no cell: their probes do not mix
-            if used[rings[v]].any():
-                rest.append(v)
-            else:
-                batch.append(v)
-                used[rings[v]] = True
-        todo = rest
+    options = {v: splits.split_options(len(rings[v])) for v in cand}
+    tried_of = {v: [] for v in cand}  # (slope, (v, i, j), n), best first
+    floor = {}
+    eps = np.finfo(float).eps
+
+    def ring_energies(m, splits_made, cells):
+        probed = _local_new_tension(model, model.rebind(m, vertex_map=ident), mesh, m,
+                                    [sp[0] for sp in splits_made])
+        return probed.assembler.cell_energies(m.corner_positions(), cells)
+
+    for batch in batches:
         cells = np.concatenate([rings[v] for v in batch])
         e_old = model.assembler.cell_energies(Y0, cells)
         before = {v: float(e_old[rings[v]].sum()) for v in batch}
-        opts_of = {v: splits.split_options(len(rings[v])) for v in batch}
-        for o in range(max(len(x) for x in opts_of.values())):
-            tried = [(v, *opts_of[v][o]) for v in batch if o < len(opts_of[v])]
+        for v in batch:
+            floor[v] = max(SPLIT_SLOPE * float(c_scale[rings[v]].max()),
+                           64 * eps * float(np.abs(e_old[rings[v]]).sum()) / probe)
+        for o in range(max(len(options[v]) for v in batch)):
+            tried = [(v, *options[v][o]) for v in batch if o < len(options[v])]
             slope = np.empty((len(tried), 3))
             for q, n in enumerate(probes):
-                new_mesh, _ = splits.split_vertices(mesh, tried, probe,
-                                                    np.repeat(n[None], len(tried), axis=0),
-                                                    check=False, rings=ring_of)
-                probed = _local_new_tension(model, model.rebind(new_mesh, vertex_map=ident),
-                                            mesh, new_mesh, [sp[0] for sp in tried])
-                e_new = probed.assembler.cell_energies(new_mesh.corner_positions(), cells)
-                for t, sp in enumerate(tried):
-                    slope[t, q] = (float(e_new[rings[sp[0]]].sum()) - before[sp[0]]) / probe
+                sl = []
+                for h in (probe, 2 * probe):
+                    m, _ = splits.split_vertices(mesh, tried, h,
+                                                 np.repeat(n[None], len(tried), axis=0),
+                                                 check=False, rings=ring_of)
+                    e_new = ring_energies(m, tried, cells)
+                    sl.append([(float(e_new[rings[sp[0]]].sum()) - before[sp[0]]) / h
+                               for sp in tried])
+                slope[:, q] = 2.0 * np.asarray(sl[0]) - np.asarray(sl[1])
             T = 0.5 * (slope[:, 0] + slope[:, 1])
             G = np.column_stack([0.5 * (slope[:, 0] - slope[:, 1]), slope[:, 2] - T])
-            gn = np.linalg.norm(G, axis=1)
             for t, sp in enumerate(tried):
-                s = float(T[t] - gn[t])
-                n = -G[t] / gn[t] if gn[t] > 0 else np.array([1.0, 0.0])
-                if sp[0] not in best or s < best[sp[0]][0]:
-                    best[sp[0]] = (s, sp, n)
-    take = [v for v in cand if best[v][0] < -SPLIT_SLOPE * f_scale]
-    lens = {v: length for v in take}
+                dirs = ring_of[sp[0]][1]
+                tried_of[sp[0]] += [(s_, sp, n_) for s_, n_ in
+                                    _candidates(float(T[t]), G[t], dirs, sp[1], sp[2])]
+    unstable = []
+    for v in cand:
+        tried_of[v].sort(key=lambda x: x[0])
+        if tried_of[v] and tried_of[v][0][0] < -floor[v]:
+            unstable.append(v)
+        else:
+            tlog.kept[v] = tuple(int(cell_ids[c]) for c in rings[v])
+    # a split per unstable vertex that folds no cell: tested batch by batch (rings disjoint,
+    # so one vertex's fold does not block another), the next candidate where it folds
+    chosen = {}
+    for batch in _ring_cells_batches(unstable, rings, mesh.n_cells):
+        # distinct (split, direction) candidates well apart (5° at least), best first
+        picks = {}
+        for v in batch:
+            seen = []
+            for s_, sp, n_ in tried_of[v]:
+                if s_ >= -floor[v]:
+                    break
+                if any(sp == q and float(n_ @ m_) > np.cos(np.radians(5)) for _, q, m_ in seen):
+                    continue
+                seen.append((s_, sp, n_))
+                if len(seen) >= SPLIT_TRIES:
+                    break
+            picks[v] = [(s_, sp, n_, ell) for ell in (length, 0.25 * length)
+                        for s_, sp, n_ in seen]
+        at = {v: 0 for v in batch}
+        while True:
+            left = [v for v in batch if v not in chosen and at[v] < len(picks[v])]
+            if not left:
+                break
+            sel = [picks[v][at[v]] for v in left]
+            _, recs = splits.split_vertices(mesh, [p[1] for p in sel], [p[3] for p in sel],
+                                            np.array([p[2] for p in sel]), rings=ring_of)
+            for v, p, r in zip(left, sel, recs):
+                if r["valid"]:
+                    chosen[v] = p
+                else:
+                    at[v] += 1
+    for v in unstable:
+        if v not in chosen:
+            tlog.unsplittable[v] = tuple(int(cell_ids[c]) for c in rings[v])
+    take = [v for v in unstable if v in chosen]
     new_mesh = recs = None
-    for _ in range(4):  # a split that folds a cell at this length: halved, then dropped
-        if not take:
-            break
-        new_mesh, recs = splits.split_vertices(mesh, [best[v][1] for v in take],
-                                               [lens[v] for v in take],
-                                               np.array([best[v][2] for v in take]),
-                                               rings=ring_of)
-        bad = [v for v, r in zip(take, recs) if not r["valid"]]
+    while take:  # all at once; a split folding a cell with a neighbour's waits
+        new_mesh, recs = splits.split_vertices(
+            mesh, [chosen[v][1] for v in take], [chosen[v][3] for v in take],
+            np.array([chosen[v][2] for v in take]), rings=ring_of)
+        bad = [k for k, r in enumerate(recs) if not r["valid"]]
         if not bad:
             break
-        for v in bad:
-            lens[v] *= 0.5
-    else:
-        take = [v for v, r in zip(take, recs) if r["valid"]]
-        new_mesh = recs = None
-        if take:
-            new_mesh, recs = splits.split_vertices(mesh, [best[v][1] for v in take],
-                                                   [lens[v] for v in take],
-                                                   np.array([best[v][2] for v in take]),
-                                                   rings=ring_of)
-    for v in cand:
-        if v not in take:
-            tlog.kept[v] = tuple(int(cell_ids[c]) for c in rings[v])
+        take = [v for k, v in enumerate(take) if k != bad[-1]]
     if not take:
         timings["topology"] = timings.get("topology", 0.0) + time.perf_counter() - t0
         return None
     for r, v in zip(recs, take):
         r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
         r["pair"] = tuple(int(cell_ids[c]) for c in r["pair"])
-        r["slope"] = best[v][0]
+        r["slope"] = chosen[v][0]
         del r["valid"]
     tlog.splits.extend(recs)
     vertex_ids = np.concatenate([vertex_ids, vertex_ids[take]])
