@@ -181,6 +181,10 @@ def test_a_mesh_with_fourfold_vertices_is_split_unless_kept(tmp_path, capsys):
     rng = np.random.default_rng(3)
     mesh = mesh.with_geometry(mesh.vertices + 0.02 * rng.standard_normal(mesh.vertices.shape))
     pm.io.write_mesh(mesh, tmp_path / "squares.vtu")
+    assert main(["check", str(tmp_path / "squares.vtu"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["vertex_edges"] == {"4": 36}
+    assert any("36 vertex(es) where four or more cells meet" in n for n in info["notes"])
     args = ["moduli", str(tmp_path / "squares.vtu"), "--p0", "3.6", "--r", "1", "--json", "-q"]
     assert main(args + ["-o", str(tmp_path / "split.h5")]) == 0
     split = json.loads(capsys.readouterr().out)
