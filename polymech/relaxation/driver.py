@@ -174,14 +174,17 @@ def relax(model, mesh, options: RelaxOptions | None = None, **kw) -> RelaxResult
         # from elsewhere)? Decided here, at force balance, where the energy change of a split
         # is its own: split at an unbalanced start, a vertex that is stable at balance had its
         # new edge shrink and swap back and forth (1000 T1s on a 100-cell tissue)
-        if opts.t1 and opts.split_vertices and len(splits.higher_order_vertices(state.mesh)):
-            split = topology.resolve_vertices(state, opts, ctx.tlog, ctx.timings)
-            if split is not None:
-                state = split
-                ctx.unswappable.clear()  # edge ids of the old topology
-                ctx.fold_counts.clear()
-                ctx.set_tolerances(state.model, state.mesh)
-                continue
+        if opts.t1 and opts.split_vertices:
+            if len(splits.higher_order_vertices(state.mesh)):
+                split = topology.resolve_vertices(state, opts, ctx.tlog, ctx.timings)
+                if split is not None:
+                    state = split
+                    ctx.unswappable.clear()  # edge ids of the old topology
+                    ctx.fold_counts.clear()
+                    ctx.set_tolerances(state.model, state.mesh)
+                    continue
+            else:  # (a kept one gone since, by a T2)
+                ctx.tlog.kept, ctx.tlog.unsplittable = {}, {}
         if not opts.escape_saddles:
             status = Status.OK
             break
