@@ -85,7 +85,7 @@ def split_options(d) -> list[tuple[int, int]]:
 
 
 def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=True,
-                   rings=None) -> tuple[PolygonMesh, list]:
+                   rings=None, records=True) -> tuple[PolygonMesh, list]:
     """Split vertices (see the module docstring).
 
     Parameters
@@ -104,6 +104,8 @@ def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=Tru
         Test the changed cells (``valid`` in the records; else every split is taken valid).
     rings : dict, optional
         :func:`vertex_ring` of the vertices, where already computed.
+    records : bool
+        Return the records (else an empty list: the energy probes of a decision).
 
     Returns
     -------
@@ -114,80 +116,86 @@ def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=Tru
         Per split: vertex, new_vertex, cells (the ring, counter-clockwise), pair (cells i, j),
         length, valid (every changed cell a counter-clockwise simple polygon).
     """
-    splits = list(splits)
-    lengths = np.broadcast_to(np.asarray(length, dtype=float), (len(splits),))
+    splits = np.asarray(list(splits), dtype=np.int64).reshape(-1, 3)
+    ns = len(splits)
+    lengths = np.broadcast_to(np.asarray(length, dtype=float), (ns,))
     V = mesh.n_vertices
     topo = mesh.topology
     cell = topo.cell_of_corner
-    verts = mesh.vertices.copy()
-    new_verts = np.zeros((len(splits), 2))
-    # per corner position: replacement [(vertex, image), ...] (two entries at cells i and j)
-    repl = {}
-    records = []
     box = mesh.box
-    inv = np.linalg.inv(box) if box is not None else None
-
-    def place(x):
-        """(wrapped position, integer shift) with x = position + shift @ box."""
-        if box is None:
-            return x, np.zeros(2, dtype=np.int64)
-        f = x @ inv
-        w = wrap01(f.copy())
-        s = np.rint(f - w).astype(np.int64)
-        return w @ box, s
-
-    for k, (v, i, j) in enumerate(splits):
-        pos, dirs = rings[v] if rings is not None and v in rings else vertex_ring(mesh, v)
-        d = len(pos)
-        if not (0 <= i < j < d and 2 <= j - i <= d - 2):
-            raise MeshError(f"vertex {v}: ({i}, {j}) is no split of a vertex of {d} cells "
-                            "(two ring cells that are not neighbours)")
-        flat = not (np.abs(dirs).sum(axis=1) > 0).all()  # an edge of zero length at v
-        side1 = np.zeros(d, dtype=bool)  # edges of v1: i, ..., j − 1
-        side1[i:j] = True
-        if directions is not None:
-            n = np.asarray(directions[k], dtype=float)
-        else:
-            n = dirs[side1].sum(axis=0) - dirs[~side1].sum(axis=0)
-            nn = float(np.linalg.norm(n))
-            n = n / nn if nn > 0 else np.array([-dirs[i, 1], dirs[i, 0]])
-        half = 0.5 * lengths[k] * n
-        p1, s1 = place(mesh.vertices[v] + half)
-        p2, s2 = place(mesh.vertices[v] - half)
-        verts[v] = p1
-        new_verts[k] = p2
-        v2 = V + k
-        for q, p in enumerate(pos.tolist()):
-            img = mesh.images[p]
-            a, b = (v, img + s1), (v2, img + s2)
-            if q == i:
-                repl[p] = [a, b]  # cell i: ... → v1 → v2 → ... (edge i at v1, edge i−1 at v2)
-            elif q == j:
-                repl[p] = [b, a]  # cell j: ... → v2 → v1 → ...
-            elif i < q < j:
-                repl[p] = [a]
-            else:
-                repl[p] = [b]
-        records.append({"vertex": int(v), "new_vertex": int(v2),
-                        "cells": tuple(int(c) for c in cell[pos]),
-                        "pair": (int(cell[pos[i]]), int(cell[pos[j]])),
-                        "length": float(lengths[k]), "flat": flat})
-    # rebuild the CSR arrays (a Python loop over the changed corners only)
-    sides = np.diff(mesh.offsets).copy()
-    for p, r in repl.items():
-        sides[cell[p]] += len(r) - 1
-    offsets = np.concatenate([[0], np.cumsum(sides)])
+    # the rings, flattened: corner position, split, place in the ring, edge direction
+    got = [rings[v] if rings is not None and v in rings else vertex_ring(mesh, v)
+           for v in splits[:, 0].tolist()]
+    d = np.array([len(g[0]) for g in got], dtype=np.int64)
+    vs, i, j = splits[:, 0], splits[:, 1], splits[:, 2]
+    bad_split = ~((0 <= i) & (i < j) & (j < d) & (j - i >= 2) & (j - i <= d - 2))
+    if bad_split.any():
+        k = int(np.flatnonzero(bad_split)[0])
+        raise MeshError(f"vertex {int(vs[k])}: ({int(i[k])}, {int(j[k])}) is no split of a "
+                        f"vertex of {int(d[k])} cells (two ring cells that are not neighbours)")
+    pos = np.concatenate([g[0] for g in got]) if ns else np.zeros(0, dtype=np.int64)
+    dirs = np.concatenate([g[1] for g in got]) if ns else np.zeros((0, 2))
+    own = np.repeat(np.arange(ns), d)
+    q = np.arange(len(pos)) - np.repeat(np.cumsum(d) - d, d)
+    side1 = (q >= i[own]) & (q < j[own])  # edges of v1: i, ..., j − 1
+    if directions is not None:
+        n = np.asarray(directions, dtype=float).reshape(ns, 2)
+    else:
+        n = np.zeros((ns, 2))
+        np.add.at(n, own, np.where(side1[:, None], dirs, -dirs))
+        nn = np.linalg.norm(n, axis=1)
+        first = np.cumsum(d) - d
+        perp = np.column_stack([-dirs[first + i, 1], dirs[first + i, 0]])
+        n = np.where((nn > 0)[:, None], n / np.where(nn > 0, nn, 1.0)[:, None], perp)
+    flat = np.zeros(ns, dtype=bool)  # an edge of zero length at v
+    np.logical_or.at(flat, own, ~(np.abs(dirs).sum(axis=1) > 0))
+    half = 0.5 * lengths[:, None] * n
+    x1, x2 = mesh.vertices[vs] + half, mesh.vertices[vs] - half
+    if box is None:
+        p1, p2 = x1, x2
+        s1 = s2 = np.zeros((ns, 2), dtype=np.int64)
+    else:  # x = wrapped + shift @ box
+        inv = np.linalg.inv(box)
+        f1, f2 = x1 @ inv, x2 @ inv
+        w1, w2 = wrap01(f1.copy()), wrap01(f2.copy())
+        s1, s2 = np.rint(f1 - w1).astype(np.int64), np.rint(f2 - w2).astype(np.int64)
+        p1, p2 = w1 @ box, w2 @ box
+    verts = mesh.vertices.copy()
+    verts[vs] = p1
+    new_verts = p2
+    # each ring corner becomes v1 (strictly between i and j), v2 (the others), or both:
+    # v1 then v2 at cell i, v2 then v1 at cell j
+    at_i, at_j = q == i[own], q == j[own]
+    in1 = (q > i[own]) & (q < j[own])
     count = np.ones(len(mesh.indices), dtype=np.int64)
-    for p, r in repl.items():
-        count[p] = len(r)
-    at = np.repeat(np.arange(len(mesh.indices)), count)  # old position of every new corner
-    indices = mesh.indices[at].copy()
-    images = mesh.images[at].copy()
-    first = np.concatenate([[0], np.cumsum(count)[:-1]])
-    for p, r in repl.items():
-        for t, (vv, img) in enumerate(r):
-            indices[first[p] + t] = vv
-            images[first[p] + t] = img
+    count[pos] = np.where(at_i | at_j, 2, 1)
+    sides = np.diff(mesh.offsets) + np.bincount(cell[pos], weights=count[pos] - 1,
+                                                minlength=mesh.n_cells).astype(np.int64)
+    offsets = np.concatenate([[0], np.cumsum(sides)])
+    src = np.repeat(np.arange(len(mesh.indices)), count)  # old position of every new corner
+    indices = mesh.indices[src].copy()
+    images = mesh.images[src].copy()
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])[pos]
+    img = mesh.images[pos]
+    va, ia = vs[own], img + s1[own]  # v1 keeps the vertex id
+    vb, ib = V + own, img + s2[own]  # v2 is vertex V + k
+    one_v = np.where(in1, va, vb)
+    one_i = np.where(in1[:, None], ia, ib)
+    lead = np.where(at_i, va, np.where(at_j, vb, one_v))
+    lead_i = np.where(at_i[:, None], ia, np.where(at_j[:, None], ib, one_i))
+    indices[start], images[start] = lead, lead_i
+    two = at_i | at_j
+    indices[start[two] + 1] = np.where(at_i[two], vb[two], va[two])
+    images[start[two] + 1] = np.where(at_i[two][:, None], ib[two], ia[two])
+    want = records
+    records = []
+    first = np.cumsum(d) - d
+    for k in range(ns if want else 0):
+        ring = pos[first[k]:first[k] + d[k]]
+        records.append({"vertex": int(vs[k]), "new_vertex": int(V + k),
+                        "cells": tuple(int(c) for c in cell[ring]),
+                        "pair": (int(cell[ring[i[k]]]), int(cell[ring[j[k]]])),
+                        "length": float(lengths[k]), "flat": bool(flat[k])})
     new = PolygonMesh(np.concatenate([verts, new_verts]), offsets, indices,
                       images if box is not None else None, box, dict(mesh.cell_data))
     bad = np.zeros(new.n_cells, dtype=bool)

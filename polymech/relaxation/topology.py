@@ -291,7 +291,8 @@ def _candidates(T, G, dirs, i, j):
     """(slope, unit n) of the allowed directions of split (i, j), best first: v1 = v + ℓn/2
     moves out of v2's cells and v2 out of v1's (n not on the arc of v2's edges j … i − 1, −n
     not on that of v1's edges i … j − 1; elsewhere a cell folds at every length). Slope T +
-    n·G; the steepest n = −G/|G| where allowed, then a grid of ``SPLIT_DIRECTIONS``."""
+    n·G; the steepest n = −G/|G| where allowed, then a grid of ``SPLIT_DIRECTIONS`` (the best
+    2 × ``SPLIT_TRIES``)."""
     d = len(dirs)
     ang = np.arctan2(dirs[:, 1], dirs[:, 0])
     phi = np.linspace(-np.pi, np.pi, SPLIT_DIRECTIONS, endpoint=False)
@@ -303,7 +304,7 @@ def _candidates(T, G, dirs, i, j):
     bad1 = _in_arc(phi + np.pi, ang[i], ang[(j - 1) % d])
     ok = ~bad2 & ~bad1
     slope = T + n @ G
-    order = np.flatnonzero(ok)[np.argsort(slope[ok], kind="stable")]
+    order = np.flatnonzero(ok)[np.argsort(slope[ok], kind="stable")][:2 * SPLIT_TRIES]
     return [(float(slope[k]), n[k]) for k in order]
 
 
@@ -376,7 +377,7 @@ def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | 
                 for h in (probe, 2 * probe):
                     m, _ = splits.split_vertices(mesh, tried, h,
                                                  np.repeat(n[None], len(tried), axis=0),
-                                                 check=False, rings=ring_of)
+                                                 check=False, rings=ring_of, records=False)
                     e_new = ring_energies(m, tried, cells)
                     sl.append([(float(e_new[rings[sp[0]]].sum()) - before[sp[0]]) / h
                                for sp in tried])
