@@ -308,3 +308,28 @@ def test_a_stiff_block_at_zero_tension_is_not_split():
     assert out.status == pm.Status.OK, out.message
     assert "vertices_split" not in out.counters and out.counters["vertices_kept"] == n * n
     assert out.n_t1 == 0 and out.energy < 1e-15
+
+
+def test_an_unstable_vertex_whose_splits_all_fold_is_said(monkeypatch):
+    """Where every split tried folds a cell (here forced: the candidates point into the cells
+    of the other new vertex), the vertex stays, is counted as unsplittable and named — not
+    reported as stable."""
+    from polymech.relaxation import topology as topo_mod
+
+    real = topo_mod._candidates
+
+    def folding(T, G, dirs, i, j):
+        out = real(T, G, dirs, i, j)
+        # into v2's first cell: the bisector of edges j and j + 1, v1 moving there
+        d = len(dirs)
+        into = dirs[j] + dirs[(j + 1) % d]
+        into = into / np.linalg.norm(into)
+        return [(s, into) for s, _ in out]
+
+    monkeypatch.setattr(topo_mod, "_candidates", folding)
+    mesh = square_lattice(4, jitter=0.02)
+    out = pm.relax(pm.Model.vertex_model(mesh, 3.6, 1.0), mesh)
+    assert out.counters["vertices_unsplittable"] == 16 and "vertices_split" not in out.counters
+    assert "16 vertex(es) of four or more cells left unsplit" in out.message
+    assert "every split tried folds a cell" in out.message
+    assert _degrees(out.mesh)[4] == 16
