@@ -194,6 +194,7 @@ def test_a_mesh_with_fourfold_vertices_is_split_unless_kept(tmp_path, capsys):
     ev = res.relax.split_events
     assert len(ev) == 36 and all(e["slope"] < 0 for e in ev)
     assert {len(e["cells"]) for e in ev} == {4} and all(len(e["pair"]) == 2 for e in ev)
+    assert all(isinstance(e["pair"], tuple) for e in ev)
     assert main(args + ["--keep-vertices"]) == 0
     kept = json.loads(capsys.readouterr().out)
     assert "split" not in kept["message"]

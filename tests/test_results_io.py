@@ -72,7 +72,7 @@ def test_round_trip_is_bitwise(t1):
               "stress_tol", "solver", "energy", "max_force"):
         assert same(getattr(r0, k), getattr(r1, k)), k
     assert same(r0.cell_ids, r1.cell_ids) and len(r1.t1_events) == res.n_t1
-    assert [list(e["cells"]) for e in r0.t1_events] == [e["cells"] for e in r1.t1_events]
+    assert r0.t1_events == r1.t1_events  # (tuples back as tuples)
     assert [tuple(h) for h in r0.history] == r1.history
     # the input mesh, and the root attributes
     for k in ("vertices", "offsets", "indices", "images", "box"):

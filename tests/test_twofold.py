@@ -351,7 +351,7 @@ def test_the_displacement_field_survives_a_dissolve(tmp_path):
     np.testing.assert_array_equal(back.relax.vertex_ids, ids)
     (rec,) = back.relax.twofold_events  # the record, through the file
     assert rec["vertex"] == two.n_vertices - 1 and rec["length"] < 0.01
-    assert rec["cells"] == list(res.relax.twofold_events[0]["cells"])
+    assert rec == res.relax.twofold_events[0]  # (tuples back as tuples)
     pm.export_vtk(path, tmp_path / "r.vtu")
     pts, _, _, pd, _, _ = vtk_arrays(read_vtu(tmp_path / "r.vtu"))
     X0 = pts[:, :2] - pd["displacement"][:, :2]

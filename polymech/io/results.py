@@ -542,6 +542,11 @@ def read_result_group(f):
         for k in _RELAX_JSON:
             kw[k] = _loads(a.get(k)) or []
         kw["history"] = [tuple(h) for h in kw["history"]]
+        # JSON has no tuples: the records' pairs and lists come back as the relaxation made them
+        for k in ("t1_events", "t2_events", "twofold_events", "split_events"):
+            kw[k] = [{f: tuple(x) if isinstance(x, list) else x for f, x in r.items()}
+                     for r in kw[k]]
+        kw["kept_vertices"] = [tuple(r) for r in kw["kept_vertices"]]
         for k in _RELAX_ARRAYS:
             if k in g:
                 kw[k] = g[k][()]
