@@ -333,3 +333,48 @@ def test_an_unstable_vertex_whose_splits_all_fold_is_said(monkeypatch):
     assert "16 vertex(es) of four or more cells left unsplit" in out.message
     assert "every split tried folds a cell" in out.message
     assert _degrees(out.mesh)[4] == 16
+
+
+def _patch_with_boundary_fourfold(n=3):
+    """The 60-cell label patch (unit mean area) with ``n`` interior edges that end on the
+    boundary shrunk: boundary vertices where three cells meet the outside."""
+    from pathlib import Path
+
+    m = pm.io.read_mesh(Path(__file__).resolve().parents[1] / "meshes" / "patch_from_labels.vtu")
+    m = m.scaled(1.0 / np.sqrt(np.mean(m.cell_areas())))
+    topo = m.topology
+    e = topo.edges
+    bnd = np.zeros(m.n_vertices, dtype=bool)
+    bnd[topo.boundary_vertices] = True
+    deg = topo.edge_degree
+    ks = [k for k in range(e.n) if e.cells[k, 1] >= 0 and bnd[e.verts[k]].sum() == 1
+          and (deg[e.verts[k]] == 3).all()]
+    return contract(m, ks[0:21:10][:n])
+
+
+def test_boundary_vertex_splits_into_the_tissue_or_along_the_boundary():
+    m4 = _patch_with_boundary_fourfold()
+    hv = higher_order_vertices(m4)
+    assert len(hv) == 3 and (m4.topology.edge_degree[hv] == 4).all()
+    v = int(hv[0])
+    pos, dirs = vertex_ring(m4, v)
+    assert len(pos) == 3 and len(dirs) == 4  # three cells and the outside
+    for (i, j), outside in zip(split_options(4), (False, True)):
+        new, (rec,) = split_vertices(m4, [(v, i, j)], 0.03)
+        new.validate()
+        assert rec["valid"] and (-1 in rec["pair"]) == outside
+        e = new.topology.edges
+        k = [q for q in range(e.n) if set(e.verts[q].tolist()) == {v, rec["new_vertex"]}]
+        assert len(k) == 1 and (e.cells[k[0], 1] < 0) == outside  # a boundary edge or not
+        assert (new.topology.edge_degree <= 3).sum() == new.n_vertices - 2
+
+
+def test_a_patch_relaxes_its_boundary_fourfold_vertices_apart():
+    m4 = _patch_with_boundary_fourfold()
+    model = pm.Model.vertex_model(m4, 3.6, 1.0)
+    out = pm.relax(model, m4)
+    frozen = pm.relax(model, m4, split_vertices=False)
+    assert out.status == pm.Status.OK and frozen.status == pm.Status.OK, out.message
+    assert out.counters["vertices_split"] == 3
+    assert (out.mesh.topology.edge_degree <= 3).all()
+    assert out.energy < frozen.energy - 0.05

@@ -20,8 +20,10 @@ Which split, if any, the energy decides (:func:`polymech.relaxation.topology.res
 in a foam (equal positive tensions) a four-fold vertex always splits; in the vertex model it
 can be stable (Spencer, Jabeen & Lubensky, Eur. Phys. J. E 40, 2 (2017)).
 
-Only interior vertices are split here: every corner in a distinct cell, as many edges as
-corners. Vertices on an open patch's boundary are left as they are.
+Every corner of the vertex must be in a distinct cell. On an open patch's boundary a vertex
+where three or more cells meet the outside splits too: the outside is one more member of its
+ring (no corner), so a split either makes the new edge between two cells (one of the two new
+vertices stays on the boundary) or between a cell and the outside (a new boundary edge).
 """
 
 from __future__ import annotations
@@ -35,12 +37,17 @@ from .validate import side_crossings
 
 
 def higher_order_vertices(mesh: PolygonMesh) -> np.ndarray:
-    """Interior vertices of four or more edges whose corners are in distinct cells (the ones
-    :func:`split_vertices` takes), ascending ids."""
+    """Vertices of four or more edges whose corners are in distinct cells (the ones
+    :func:`split_vertices` takes): interior ones (as many corners as edges) and, on an open
+    patch, boundary ones (three cells or more meeting the outside: one corner fewer), ascending
+    ids."""
     topo = mesh.topology
     deg = topo.edge_degree
     corners = topo.vertex_degree
-    cand = np.flatnonzero((deg >= 4) & (corners == deg))
+    bnd = np.zeros(mesh.n_vertices, dtype=bool)
+    if not mesh.periodic:
+        bnd[topo.boundary_vertices] = True
+    cand = np.flatnonzero((deg >= 4) & ((corners == deg) | (bnd & (corners == deg - 1))))
     if not len(cand):
         return cand
     off, cells = topo.vertex_cells
@@ -54,11 +61,13 @@ def vertex_ring(mesh: PolygonMesh, v) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    pos : ndarray (d,)
+    pos : ndarray (c,)
         CSR positions of its corners; ring cell k is the cell of ``pos[k]``.
     dirs : ndarray (d, 2)
-        Unit direction of edge k, the edge between ring cells k and k + 1 (cyclic): from v to
-        the corner before v in cell k.
+        Unit direction of edge k, the edge between ring members k and k + 1 (cyclic): from v
+        to the corner before v in cell k. Inside the tissue d = c; at a boundary vertex of an
+        open patch d = c + 1, the last member being the outside (between the boundary edge
+        that ends cell c − 1 and the one that starts cell 0: ``dirs[c]``).
     """
     topo = mesh.topology
     off, corner = topo.vertex_corners
@@ -73,7 +82,14 @@ def vertex_ring(mesh: PolygonMesh, v) -> tuple[np.ndarray, np.ndarray]:
     start = Y[nxt[pos]] - Y[pos]  # a cell's sector at v runs from its next corner ...
     end = Y[prv] - Y[pos]  # ... counter-clockwise to its previous one
     order = np.argsort(np.arctan2(start[:, 1], start[:, 0]), kind="stable")
-    pos, end = pos[order], end[order]
+    pos, start, end, prv = pos[order], start[order], end[order], prv[order]
+    if len(pos) < topo.edge_degree[v]:  # a boundary vertex: the outside after the gap
+        # the gap: a cell whose previous corner is not the next cell's next corner
+        gap = np.flatnonzero(np.linalg.norm(Y[prv] - Y[nxt[np.roll(pos, -1)]], axis=1)
+                             > 1e-9 * (np.abs(Y[pos]).max() + 1.0))
+        r = int(gap[0]) + 1 if len(gap) else 0
+        pos, start, end = np.roll(pos, -r), np.roll(start, -r, axis=0), np.roll(end, -r, axis=0)
+        end = np.concatenate([end, start[:1]])
     norm = np.linalg.norm(end, axis=1)
     return pos, end / np.where(norm > 0, norm, 1.0)[:, None]  # (a zero edge: a zero row)
 
@@ -126,7 +142,8 @@ def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=Tru
     # the rings, flattened: corner position, split, place in the ring, edge direction
     got = [rings[v] if rings is not None and v in rings else vertex_ring(mesh, v)
            for v in splits[:, 0].tolist()]
-    d = np.array([len(g[0]) for g in got], dtype=np.int64)
+    d = np.array([len(g[1]) for g in got], dtype=np.int64)  # ring members (+ the outside)
+    kc = np.array([len(g[0]) for g in got], dtype=np.int64)  # corners
     vs, i, j = splits[:, 0], splits[:, 1], splits[:, 2]
     bad_split = ~((0 <= i) & (i < j) & (j < d) & (j - i >= 2) & (j - i <= d - 2))
     if bad_split.any():
@@ -135,20 +152,22 @@ def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=Tru
                         f"vertex of {int(d[k])} cells (two ring cells that are not neighbours)")
     pos = np.concatenate([g[0] for g in got]) if ns else np.zeros(0, dtype=np.int64)
     dirs = np.concatenate([g[1] for g in got]) if ns else np.zeros((0, 2))
-    own = np.repeat(np.arange(ns), d)
-    q = np.arange(len(pos)) - np.repeat(np.cumsum(d) - d, d)
-    side1 = (q >= i[own]) & (q < j[own])  # edges of v1: i, ..., j − 1
+    own_e = np.repeat(np.arange(ns), d)
+    q_e = np.arange(len(dirs)) - np.repeat(np.cumsum(d) - d, d)
+    side1 = (q_e >= i[own_e]) & (q_e < j[own_e])  # edges of v1: i, ..., j − 1
     if directions is not None:
         n = np.asarray(directions, dtype=float).reshape(ns, 2)
     else:
         n = np.zeros((ns, 2))
-        np.add.at(n, own, np.where(side1[:, None], dirs, -dirs))
+        np.add.at(n, own_e, np.where(side1[:, None], dirs, -dirs))
         nn = np.linalg.norm(n, axis=1)
         first = np.cumsum(d) - d
         perp = np.column_stack([-dirs[first + i, 1], dirs[first + i, 0]])
         n = np.where((nn > 0)[:, None], n / np.where(nn > 0, nn, 1.0)[:, None], perp)
     flat = np.zeros(ns, dtype=bool)  # an edge of zero length at v
-    np.logical_or.at(flat, own, ~(np.abs(dirs).sum(axis=1) > 0))
+    np.logical_or.at(flat, own_e, ~(np.abs(dirs).sum(axis=1) > 0))
+    own = np.repeat(np.arange(ns), kc)  # per corner (the outside has none)
+    q = np.arange(len(pos)) - np.repeat(np.cumsum(kc) - kc, kc)
     half = 0.5 * lengths[:, None] * n
     x1, x2 = mesh.vertices[vs] + half, mesh.vertices[vs] - half
     if box is None:
@@ -189,12 +208,13 @@ def split_vertices(mesh: PolygonMesh, splits, length, directions=None, check=Tru
     images[start[two] + 1] = np.where(at_i[two][:, None], ib[two], ia[two])
     want = records
     records = []
-    first = np.cumsum(d) - d
+    first = np.cumsum(kc) - kc
     for k in range(ns if want else 0):
-        ring = pos[first[k]:first[k] + d[k]]
+        ring = pos[first[k]:first[k] + kc[k]]
         records.append({"vertex": int(vs[k]), "new_vertex": int(V + k),
                         "cells": tuple(int(c) for c in cell[ring]),
-                        "pair": (int(cell[ring[i[k]]]), int(cell[ring[j[k]]])),
+                        "pair": tuple(int(cell[ring[x]]) if x < kc[k] else -1
+                                      for x in (i[k], j[k])),
                         "length": float(lengths[k]), "flat": bool(flat[k])})
     new = PolygonMesh(np.concatenate([verts, new_verts]), offsets, indices,
                       images if box is not None else None, box, dict(mesh.cell_data))

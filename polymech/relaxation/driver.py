@@ -427,7 +427,8 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
                      f"the T1 threshold (between cells {where}{', ...' if len(tw) > 5 else ''})")
     if ctx.tlog.splits:
         sp = ctx.tlog.splits
-        where = ", ".join("|".join(map(str, r["pair"])) for r in sp[:5])
+        where = ", ".join("|".join(str(c) if c >= 0 else "outside" for c in r["pair"])
+                          for r in sp[:5])
         notes.append(f"{len(sp)} vertex split(s) of vertices where four or more cells met (the "
                      f"new edge between cells {where}{', ...' if len(sp) > 5 else ''})")
     if ctx.tlog.kept:

@@ -74,10 +74,11 @@ class RelaxOptions:
         relaxation of a disordered tissue cannot finish; every removal is counted, its cell
         id reported. With ``False`` such a state ends ``collapsed``, naming the cell.
     split_vertices : bool
-        With ``t1``: split a vertex of four or more edges (interior; a mesh from another tool,
-        a rosette) where a split lowers the energy — whenever Newton converges (at force
-        balance, where a split's energy change is its own), before the stability check (:func:`~polymech.relaxation.topology.\
-resolve_vertices`); ``False`` keeps them as they are (no T1 takes an edge at them).
+        With ``t1``: split a vertex of four or more edges (also on an open boundary; a mesh
+        from another tool, a rosette) where a split lowers the energy — whenever Newton
+        converges (at force balance, where a split's energy change is its own), before the
+        stability check (:func:`~polymech.relaxation.topology.resolve_vertices`); ``False``
+        keeps them as they are (no T1 takes an edge at them).
     t2_area : float
         T2 threshold: triangle area below this × the mean cell area (or an edge below the T1
         threshold while the area is below a tenth of the mean).

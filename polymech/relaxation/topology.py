@@ -309,7 +309,7 @@ def _candidates(T, G, dirs, i, j):
 
 
 def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | None:
-    """Split the higher-order vertices (four or more edges, interior;
+    """Split the higher-order vertices (four or more edges, also on an open boundary;
     :mod:`polymech.mesh.splits`) that a split destabilizes, each by its steepest allowed
     split; a new :class:`State` with the model rebound, or None when nothing changed.
 
@@ -352,7 +352,7 @@ def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | 
     ident = np.arange(mesh.n_vertices)
     batches = _ring_cells_batches(cand, rings, mesh.n_cells)
     probes = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])
-    options = {v: splits.split_options(len(rings[v])) for v in cand}
+    options = {v: splits.split_options(len(ring_of[v][1])) for v in cand}  # (+ the outside)
     tried_of = {v: [] for v in cand}  # (slope, (v, i, j), n), best first
     floor = {}
     eps = np.finfo(float).eps
@@ -444,7 +444,7 @@ def resolve_vertices(state: State, opts, tlog: TopologyLog, timings) -> State | 
         return None
     for r, v in zip(recs, take):
         r["cells"] = tuple(int(cell_ids[c]) for c in r["cells"])
-        r["pair"] = tuple(int(cell_ids[c]) for c in r["pair"])
+        r["pair"] = tuple(int(cell_ids[c]) if c >= 0 else -1 for c in r["pair"])
         r["slope"] = chosen[v][0]
         del r["valid"]
     tlog.splits.extend(recs)
