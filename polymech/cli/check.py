@@ -25,8 +25,9 @@ def _vertex_notes(mesh) -> list:
     high = higher_order_vertices(mesh)
     if len(high):
         out.append(f"{len(high)} vertex(es) where four or more cells meet (up to "
-                   f"{int(deg[high].max())} edges): a relaxation splits each where a split "
-                   f"lowers the energy (--keep-vertices keeps them)")
+                   f"{int(deg[high].max())} edges; on the boundary the outside counts as one): "
+                   f"a relaxation splits each where a split lowers the energy "
+                   f"(--keep-vertices keeps them)")
     inner = np.ones(mesh.n_vertices, dtype=bool)
     inner[topo.boundary_vertices] = False
     two = int(((deg == 2) & inner).sum())
