@@ -303,3 +303,23 @@ def test_t1_energy_change_is_exact_on_a_patch_with_tension():
         rebound = topology._record_t1(recs, m, new, model, np.arange(m.n_cells), tlog)
         dE = rebound.energy(new) - model.energy(m)
         assert recs[0]["energy_change"] == pytest.approx(dE, rel=1e-12, abs=1e-14)
+
+
+def test_a_boundary_t1_gives_its_new_boundary_edge_the_boundary_tension():
+    """Per-edge tension 0.5 on the patch's boundary, 0.05 inside: a boundary T1 makes a cell
+    a boundary cell through a new edge with the outside, which takes the mean of the old
+    boundary edges at its ends (before: of the interior edge that went, 0.05)."""
+    from pathlib import Path
+
+    m = pm.io.read_mesh(Path(__file__).resolve().parents[1] / "meshes" / "patch_from_labels.vtu")
+    m = m.scaled(1.0 / np.sqrt(np.mean(m.cell_areas())))
+    e = m.topology.edges
+    lam = np.where(e.cells[:, 1] < 0, 0.5, 0.05)
+    out = pm.relax(pm.Model.vertex_model(m, 3.6, 1.0, tension=lam), m)
+    assert out.status == pm.Status.OK, out.message
+    assert any(-1 in r["cells"] for r in out.t1_events)  # boundary T1s happened
+    ee = out.mesh.topology.edges
+    L = out.model.term("tension").Lambda
+    boundary = ee.cells[:, 1] < 0
+    np.testing.assert_allclose(L[boundary], 0.5, rtol=1e-12)  # (means of equal values)
+    np.testing.assert_allclose(L[~boundary], 0.05, rtol=1e-12)

@@ -42,10 +42,13 @@ class LineTension(EnergyTerm):
         swaps) between the same pair of cells (through ``cell_map`` after T2) — keeps its
         tension. A new edge between two cells that lost edges takes the mean of those (the two
         halves of a dissolved vertex's chain become one edge, an edge whose end a split moved
-        keeps its value); otherwise, where the vertex ids are not comparable (a renumbering
-        without ``vertex_map``), the first old edge of its pair of cells; an edge between
-        cells that never met (made by T1 or a split) the mean tension of the edges that
-        disappeared (of all edges if none did)."""
+        keeps its value); a new boundary edge of a cell that lost none (a boundary T1's) the
+        mean of the old boundary edges at its ends (and the new interior edge of a swapped
+        boundary edge, where no interior edge went, that of the interior ones); otherwise,
+        where the vertex ids are not
+        comparable (a renumbering without ``vertex_map``), the first old edge of its pair of
+        cells; an edge between cells that never met (made by T1 or a split) the mean tension
+        of the edges that disappeared (of all edges if none did)."""
         lam = np.asarray(self.Lambda, dtype=float)
         if np.all(lam == lam[0]):
             return LineTension(float(lam[0]))
@@ -88,7 +91,26 @@ class LineTension(EnergyTerm):
                 pos = np.clip(np.searchsorted(ukey, nkey[todo]), 0, len(ukey) - 1)
                 hit = ukey[pos] == nkey[todo]
                 out[todo[hit]] = mean[pos[hit]]
+            # a new edge between a cell and the outside where that cell lost no boundary edge
+            # (a boundary T1's or a boundary split's new edge): the mean of the old boundary
+            # edges at its ends, not of the interior edges that went
+            todo = np.flatnonzero(np.isnan(out) & (nc.min(axis=1) < 0))
+            if len(todo):
+                ob = np.flatnonzero(oc.min(axis=1) < 0)
+                nv = new_topology.edges.verts
+                for k in todo.tolist():  # (the few new boundary edges of a batch)
+                    near = ob[np.isin(ov[ob], nv[k]).any(axis=1)]
+                    if len(near):
+                        out[k] = float(lam[near].mean())
             gone = lost & (oc.min(axis=1) >= 0) & ~np.isin(okey, nkey)
+            if not gone.any():  # no interior edge went (a boundary edge swapped inside): a new
+                # interior edge takes the mean of the old interior edges at its ends
+                oi = np.flatnonzero(oc.min(axis=1) >= 0)
+                nv = new_topology.edges.verts
+                for k in np.flatnonzero(np.isnan(out) & (nc.min(axis=1) >= 0)).tolist():
+                    near = oi[np.isin(ov[oi], nv[k]).any(axis=1)]
+                    if len(near):
+                        out[k] = float(lam[near].mean())
         else:
             uniq, first = np.unique(okey, return_index=True)  # first edge of each cell pair
             pos = np.clip(np.searchsorted(uniq, nkey), 0, len(uniq) - 1)

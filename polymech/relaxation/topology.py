@@ -470,8 +470,9 @@ def _local_new_tension(old_model, model, old_mesh, new_mesh, split):
     ne = new_mesh.topology.edges.verts
     lam = np.array(t.Lambda, dtype=float)
     V = old_mesh.n_vertices
-    for k, v in enumerate(split):
+    inner = new_mesh.topology.edges.cells[:, 1] >= 0
+    for k, v in enumerate(split):  # (a new boundary edge keeps the remap's: its cell's others)
         new = ((ne[:, 0] == v) & (ne[:, 1] == V + k)) | ((ne[:, 1] == v) & (ne[:, 0] == V + k))
-        lam[new] = float(np.mean(t_old.Lambda[(old == v).any(axis=1)]))
+        lam[new & inner] = float(np.mean(t_old.Lambda[(old == v).any(axis=1)]))
     terms = [LineTension(lam) if x is t else x for x in model.terms]
     return Model(new_mesh, terms, model.meta)
