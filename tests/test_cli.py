@@ -172,14 +172,9 @@ def test_a_mesh_with_fourfold_vertices_is_split_unless_kept(tmp_path, capsys):
     """A square lattice from a file (every vertex four-fold): `moduli` splits them and says
     so; --keep-vertices keeps them (the moduli of the frozen-junction tissue)."""
     import polymech as pm
-    from polymech.mesh import PolygonMesh
+    from _lattices import square_lattice
 
-    n = 6
-    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float)
-             for i in range(n) for j in range(n)]
-    mesh = PolygonMesh.from_polygons(polys, box=np.array([[n, 0.0], [0.0, n]]))
-    rng = np.random.default_rng(3)
-    mesh = mesh.with_geometry(mesh.vertices + 0.02 * rng.standard_normal(mesh.vertices.shape))
+    mesh = square_lattice(6, jitter=0.02, seed=3)
     pm.io.write_mesh(mesh, tmp_path / "squares.vtu")
     assert main(["check", str(tmp_path / "squares.vtu"), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)

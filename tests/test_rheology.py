@@ -469,14 +469,10 @@ def test_per_vertex_friction_follows_its_vertices_through_the_relaxation():
     """rheology(relax=True) with ζ per input vertex: the relaxation changes the vertices (here
     a square lattice's four-fold vertices are split, 36 -> 72), and each relaxed vertex takes
     its input vertex's ζ (before: a shape error)."""
-    from polymech.mesh import PolygonMesh
+    from _lattices import square_lattice
 
-    n = 6
-    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float)
-             for i in range(n) for j in range(n)]
-    mesh = PolygonMesh.from_polygons(polys, box=np.array([[n, 0.0], [0.0, n]]))
+    mesh = square_lattice(6, jitter=0.02, seed=5)
     rng = np.random.default_rng(5)
-    mesh = mesh.with_geometry(mesh.vertices + 0.02 * rng.standard_normal(mesh.vertices.shape))
     model = pm.Model.vertex_model(mesh, 3.6, 1.0)
     zeta = rng.uniform(0.5, 2.0, mesh.n_vertices)
     res = pm.rheology(model, mesh, OMEGA, friction=zeta, relax=True, method="exact")
@@ -490,14 +486,9 @@ def test_per_vertex_friction_follows_its_vertices_through_the_relaxation():
 def test_cli_keep_vertices(tmp_path, capsys):
     """`rheology` relaxes first: a square lattice's four-fold vertices are split (its state has
     twice the vertices) unless --keep-vertices."""
-    from polymech.mesh import PolygonMesh
+    from _lattices import square_lattice
 
-    n = 4
-    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float)
-             for i in range(n) for j in range(n)]
-    mesh = PolygonMesh.from_polygons(polys, box=np.array([[n, 0.0], [0.0, n]]))
-    mesh = mesh.with_geometry(mesh.vertices + 0.02 * np.random.default_rng(2).standard_normal(
-        mesh.vertices.shape))
+    mesh = square_lattice(4, jitter=0.02, seed=2)
     pm.io.write_mesh(mesh, tmp_path / "sq.vtu")
     args = ["rheology", str(tmp_path / "sq.vtu"), "--p0", "3.6", "--r", "1", "--omega", "1",
             "-q", "--json"]

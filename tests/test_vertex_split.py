@@ -14,6 +14,8 @@ from polymech.relaxation import RelaxOptions
 from polymech.relaxation.state import State
 from polymech.relaxation.topology import TopologyLog, resolve_vertices
 
+from _lattices import square_lattice
+
 
 def contract(mesh, edges):
     """``mesh`` with each interior edge of ``edges`` shrunk to its midpoint (a vertex of the
@@ -61,16 +63,6 @@ def _separated_edges(mesh, n, seed=1):
         if len(out) == n:
             break
     return out
-
-
-def square_lattice(n, jitter=0.0, seed=0):
-    polys = [np.array([[i, j], [i + 1, j], [i + 1, j + 1], [i, j + 1]], float)
-             for i in range(n) for j in range(n)]
-    mesh = PolygonMesh.from_polygons(polys, box=np.array([[n, 0.0], [0.0, n]]))
-    if jitter:
-        rng = np.random.default_rng(seed)
-        mesh = mesh.with_geometry(mesh.vertices + jitter * rng.standard_normal((mesh.n_vertices, 2)))
-    return mesh
 
 
 def _degrees(mesh):

@@ -431,18 +431,15 @@ def _finish(ctx, state, status, message, stab, ev, coll, budget=False) -> RelaxR
                           for r in sp[:5])
         notes.append(f"{len(sp)} vertex split(s) of vertices where four or more cells met (the "
                      f"new edge between cells {where}{', ...' if len(sp) > 5 else ''})")
-    if ctx.tlog.kept:
-        kept = list(ctx.tlog.kept.values())
-        where = "; ".join(",".join(map(str, r)) for r in kept[:3])
-        notes.append(f"{len(kept)} vertex(es) of four or more cells kept: no split lowers the "
-                     f"energy there at first order (cells {where}"
-                     f"{'; ...' if len(kept) > 3 else ''})")
-    if ctx.tlog.unsplittable:
-        un = list(ctx.tlog.unsplittable.values())
-        where = "; ".join(",".join(map(str, r)) for r in un[:3])
-        notes.append(f"{len(un)} vertex(es) of four or more cells left unsplit although a split "
-                     f"lowers the energy: every split tried folds a cell (cells {where}"
-                     f"{'; ...' if len(un) > 3 else ''})")
+    for rings, why in ((ctx.tlog.kept, "kept: no split lowers the energy there at first "
+                        "order"),
+                       (ctx.tlog.unsplittable, "left unsplit although a split lowers the "
+                        "energy: every split tried folds a cell")):
+        if rings:
+            rr = list(rings.values())
+            where = "; ".join(",".join(map(str, r)) for r in rr[:3])
+            notes.append(f"{len(rr)} vertex(es) of four or more cells {why} (cells {where}"
+                         f"{'; ...' if len(rr) > 3 else ''})")
     if ctx.tlog.n_t2:
         cells = [r["cell"] for r in ctx.tlog.t2]
         notes.append(f"{len(cells)} collapsing triangle(s) removed by T2 (cells "

@@ -6,21 +6,25 @@ from __future__ import annotations
 import numpy as np
 
 
+def _builtin_cell_scales(model, mesh, L) -> np.ndarray:
+    """K(|A| + |A0|)L + Γ(P + |P0|) of each cell's built-in terms, (C,) (L the mean edge)."""
+    par = model.cell_parameters()
+    s = np.zeros(mesh.n_cells)
+    if "K" in par:
+        s += np.asarray(par["K"]) * (np.abs(mesh.cell_areas()) + np.abs(par["A0"])) * L
+    if "Gamma" in par:
+        s += np.asarray(par["Gamma"]) * (mesh.cell_perimeters() + np.abs(par["P0"]))
+    return s
+
+
 def rounding_floor(model, mesh):
     """Forces and stresses below which rounding dominates: a vertex force is a sum of terms as
     large as K(|A|+|A0|)L and Γ(P+|P0|), so it cannot be resolved below ~eps times that (at
     r = 1e6 an absolute 1e-10 is below rounding). Returns (force floor, stress floor, the
     force scale)."""
     eps = np.finfo(float).eps
-    A = np.abs(mesh.cell_areas())
-    P = mesh.cell_perimeters()
     L = float(np.mean(mesh.edge_lengths()))
-    par = model.cell_parameters()
-    s = np.zeros(mesh.n_cells)
-    if "K" in par:
-        s += np.asarray(par["K"]) * (A + np.abs(par["A0"])) * L
-    if "Gamma" in par:
-        s += np.asarray(par["Gamma"]) * (P + np.abs(par["P0"]))
+    s = _builtin_cell_scales(model, mesh, L)
     t = model.term("tension")
     lam = float(np.abs(t.Lambda).max()) if t is not None else 0.0
     # terms with other parameters (user-defined ones) estimate their own per-element scale
@@ -39,15 +43,7 @@ def cell_force_scales(model, mesh) -> np.ndarray:
     terms, a user cell term's own per-cell scale, and the largest scale among its edges of the
     edge terms (|Λ|, a user edge term's own) — what a local decision (a vertex split) measures
     its slopes against, rather than the tissue's mean."""
-    A = np.abs(mesh.cell_areas())
-    P = mesh.cell_perimeters()
-    L = float(np.mean(mesh.edge_lengths()))
-    par = model.cell_parameters()
-    s = np.zeros(mesh.n_cells)
-    if "K" in par:
-        s += np.asarray(par["K"]) * (A + np.abs(par["A0"])) * L
-    if "Gamma" in par:
-        s += np.asarray(par["Gamma"]) * (P + np.abs(par["P0"]))
+    s = _builtin_cell_scales(model, mesh, float(np.mean(mesh.edge_lengths())))
     ec = mesh.topology.edges.cells
     edge = np.zeros(len(ec))
     t = model.term("tension")
